@@ -1,0 +1,21 @@
+"""MOCA as its released code trains it (gistvision/moca train_seq2seq.py defaults, facts §1.2).
+
+Adam 1e-4 with x0.1 every 10 epochs, 50 epochs, batch 4, dropout 0.3 on frames and on both h
+and c, seed 123; 7 feature variants per training trajectory (original, 2 colour swaps,
+4 AutoAugment), as the code's current data pipeline does.
+"""
+
+from moca_jax.config import Config
+
+
+def get_config() -> Config:
+    cfg = Config(name="paper_code")
+    cfg.train.lr = 1e-4
+    cfg.train.epochs = 50
+    cfg.train.batch_size = 4
+    cfg.model.vis_dropout = 0.3
+    cfg.model.hstate_dropout = 0.3
+    cfg.data.feature_variants = (
+        "orig", "colorswap1", "colorswap2", "autoaug1", "autoaug2", "autoaug3", "autoaug4",
+    )
+    return cfg

@@ -1,0 +1,30 @@
+"""CPU-sized: a small MOCA on a small simulator dataset, minutes on a 2-core laptop.
+
+Departures from the paper, all for speed: smaller hidden sizes, 112x112 encoder input (a 4x4
+feature grid), fewer trajectories and augmentation variants, few epochs, bucketed padding.
+"""
+
+from moca_jax.config import Config
+
+
+def get_config() -> Config:
+    cfg = Config(name="quick")
+    cfg.data.root = "data/sim_quick"
+    cfg.data.sim_trajectories = {"train": 120, "valid_seen": 24, "valid_unseen": 24}
+    cfg.data.feature_variants = ("orig", "colorswap1", "colorswap2")
+    cfg.data.time_buckets = (32, 48, 64, 96, 128, 192, 256)
+    cfg.data.lang_buckets = (16, 32, 64, 128, 256)
+    cfg.model.demb = 64
+    cfg.model.dhid = 128
+    cfg.model.attn_dim = 64
+    cfg.model.ipm_hidden = 128
+    cfg.model.mask_size = 32
+    cfg.perception.image_size = 112
+    cfg.perception.pretrain_steps = 300
+    cfg.perception.segmenter_steps = 300
+    cfg.train.lr = 1e-3
+    cfg.train.epochs = 8
+    cfg.train.batch_size = 8
+    cfg.train.lr_decay_epochs = 6
+    cfg.eval.max_steps = 150
+    return cfg

@@ -1,0 +1,27 @@
+"""For tests: the smallest model and dataset that still exercise every code path."""
+
+from moca_jax.config import Config
+
+
+def get_config() -> Config:
+    cfg = Config(name="tiny")
+    cfg.data.root = "data/sim_tiny"
+    cfg.data.sim_trajectories = {"train": 8, "valid_seen": 2, "valid_unseen": 2}
+    cfg.data.feature_variants = ("orig", "colorswap1")
+    cfg.data.time_buckets = (32, 64, 128, 256)
+    cfg.data.lang_buckets = (32, 64, 128, 256)
+    cfg.env.frame_size = 64
+    cfg.model.demb = 16
+    cfg.model.dhid = 16
+    cfg.model.attn_dim = 8
+    cfg.model.ipm_hidden = 16
+    cfg.model.mask_size = 16
+    cfg.perception.image_size = 64
+    cfg.perception.pretrain_steps = 20
+    cfg.perception.pretrain_batch_size = 8
+    cfg.perception.segmenter_steps = 20
+    cfg.train.lr = 1e-3
+    cfg.train.epochs = 2
+    cfg.train.batch_size = 2
+    cfg.eval.max_steps = 60
+    return cfg

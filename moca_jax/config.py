@@ -1,0 +1,433 @@
+"""Experiment configuration: typed dataclasses, Python config files, dotted overrides.
+
+A config file `configs/x.py` defines `get_config() -> Config`. The command line changes single
+values with dotted keys (`--set train.batch_size=8`), checked against the dataclasses: an
+unknown key or a value of the wrong type is one clear `ConfigError`.
+
+Each section belongs to one package; add a field to your own section, with a comment saying
+what it means and where the faithful (paper) value comes from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import importlib.util
+import json
+import os
+
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A bad config file, key or value."""
+
+
+@dataclass
+class DataConfig:
+    # ALFRED-layout data root: <root>/<split>/<task>/<trial>/traj_data.json (+ features, pp).
+    root: str = "data/sim"
+    # 'sim': the embedded simulator; missing data is generated. 'alfred': an existing ALFRED root.
+    source: str = "sim"
+    # Split file (ALFRED's oct21.json format); empty = <root>/splits.json.
+    splits_file: str = ""
+    train_split: str = "train"
+    valid_splits: tuple[str, ...] = ("valid_seen", "valid_unseen")
+    # Trajectories the simulator generates per split when source == 'sim'.
+    sim_trajectories: dict[str, int] = field(
+        default_factory=lambda: {"train": 200, "valid_seen": 40, "valid_unseen": 40}
+    )
+    sim_seed: int = 0
+    # Feature variants per training trajectory, each a separate sample (MOCA's DA).
+    # 'orig' is the unaugmented frame; 'colorswapK' a per-frame RGB permutation; 'autoaugK' the
+    # AutoAugment ImageNet policy. Validation splits only ever use 'orig'.
+    feature_variants: tuple[str, ...] = ("orig", "colorswap1", "colorswap2", "autoaug1", "autoaug2")
+    # Data augmentation switch of the paper's ablations (False = 'orig' only).
+    da: bool = True
+    # Length buckets (trajectory steps incl. stop; language tokens): batches are padded up to
+    # the next bucket so the number of jit compiles stays bounded. Empty = pad to batch max,
+    # which is MOCA's (faithful) padding.
+    time_buckets: tuple[int, ...] = ()
+    lang_buckets: tuple[int, ...] = ()
+    # Drop ALFRED's known-imperfect trajectories from train (MOCA's not_perfect_list).
+    drop_not_perfect: bool = True
+    # Use at most this many training annotations (0 = all); for quick experiments.
+    max_train_annotations: int = 0
+
+
+@dataclass
+class EnvConfig:
+    # Frame size rendered by the simulator (ALFRED: 300x300).
+    frame_size: int = 300
+    # Procedural scenes per room kind available to training (the rest of each range is unseen).
+    unseen_scenes: tuple[int, ...] = (10, 219, 308, 424)
+
+
+@dataclass
+class ModelConfig:
+    # --- MOCA's dimensions (facts §1.2) ---
+    demb: int = 100  # word and action embedding
+    dhid: int = 512  # BiLSTM hidden per direction; decoders get 2*dhid
+    attn_dim: int = 128  # ScaledDotAttn key/query size
+    n_df: int = 3  # number of dynamic filters
+    df_kernel: int = 1  # spatial size of each dynamic filter (MOCA: 1x1)
+    ipm_hidden: int = 512  # IPM class head hidden layer
+    n_classes: int = 119
+    n_actions: int = 15
+    # --- dropouts (MOCA's code) ---
+    vis_dropout: float = 0.3
+    hstate_dropout: float = 0.3
+    lang_dropout: float = 0.0
+    input_dropout: float = 0.0
+    actor_dropout: float = 0.0
+    # --- the paper's ablation switches ---
+    fpp: bool = True  # factorised perception and policy (two streams); False = one stream
+    ocl: bool = True  # object-centric localisation (class head); False = ALFRED's mask decoder
+    df: bool = True  # language-guided dynamic filters; False = ALFRED's conv visual encoder
+    # --- input ablations and stream inputs (Table 1, Table 2) ---
+    # Language fed to each stream: 'goal', 'instr', 'goal_instr' (concatenated) or 'none' (zeroed).
+    ipm_lang: str = "goal"
+    apm_lang: str = "instr"
+    use_vision: bool = True  # False = zeroed visual features (No Vision)
+    # --- faithfulness switches ---
+    teacher_forcing: bool = False  # MOCA: feed the model's own argmax, not the gold action
+    mask_padding: bool = False  # MOCA's softmaxes do not mask padded tokens; True masks them
+    torch_init: bool = True  # PyTorch's default initialisers (faithful) instead of Flax's
+    # Mask decoder output size when ocl=False (ALFRED: 300).
+    mask_size: int = 300
+
+
+@dataclass
+class TrainConfig:
+    seed: int = 123
+    batch_size: int = 4
+    epochs: int = 50
+    lr: float = 1e-4
+    # Step schedule: lr * decay_factor ** (epoch // decay_epochs) (MOCA: x0.1 every 10 epochs).
+    lr_decay_epochs: int = 10
+    lr_decay_factor: float = 0.1
+    action_loss_wt: float = 1.0
+    class_loss_wt: float = 1.0
+    mask_loss_wt: float = 1.0
+    subgoal_aux_loss_wt: float = 0.2
+    pm_aux_loss_wt: float = 0.2
+    # Where runs are written; the run folder is <runs_dir>/<name> (name defaults to the config's).
+    runs_dir: str = "runs"
+    log_every: int = 10
+    # Stop an epoch after this many steps (0 = full epoch); for quick checks.
+    max_steps_per_epoch: int = 0
+    compilation_cache: str = ".cache/jax"
+
+
+@dataclass
+class PerceptionConfig:
+    # Frozen encoder input size (ResNet-18 at 224 gives a 7x7x512 grid).
+    image_size: int = 224
+    # Encoder weights (.npz of Flax params, or a torchvision state dict .npz/.pt); empty = the
+    # simulator-pretrained default, made by `python -m moca_jax.perception pretrain` if missing.
+    encoder_weights: str = ""
+    # Feature dtype on disk: 'float16' halves the disk, 'float32' is exact.
+    feature_dtype: str = "float16"
+    pretrain_steps: int = 2000
+    pretrain_batch_size: int = 32
+    segmenter_steps: int = 2000
+
+
+@dataclass
+class EvalConfig:
+    max_steps: int = 400  # MOCA's validation default; ALFRED's leaderboard uses 1000
+    max_fails: int = 10
+    # Mask generator for OCL: 'learned', 'oracle' or 'precomputed'.
+    mask_generator: str = "learned"
+    precomputed_dir: str = ""
+    # Instance association (MOCA's rule) on/off.
+    ia: bool = True
+    # Obstruction evasion: 'code' (pixel-identical frame after MoveAhead), 'paper'
+    # (feature distance < oe_epsilon), or 'off'.
+    oe: str = "code"
+    oe_epsilon: float = 1e-3
+    # Which action is fed back to the model after evasion: 'predicted' (MOCA's code) or 'executed'.
+    oe_feed: str = "predicted"
+    # Threshold on the predicted mask when model.ocl=False.
+    mask_threshold: float = 0.5
+    workers: int = 1
+    # Episodes stepped in lockstep for batched inference.
+    batch_episodes: int = 1
+    # Use at most this many episodes per split (0 = all).
+    max_episodes: int = 0
+
+
+@dataclass
+class Config:
+    name: str = "default"
+    data: DataConfig = field(default_factory=DataConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+    def replace(self, *overrides: str) -> "Config":
+        """A copy with dotted overrides applied (`'model.fpp=false'`)."""
+        return apply_overrides(self, list(overrides))
+
+
+# ----------------------------------------------------------------------------------------------
+# loading, overriding, serialising
+
+
+def load_config(path: str | os.PathLike, overrides: list[str] | None = None) -> Config:
+    """Load `get_config()` from a Python config file and apply dotted overrides."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {str(path)!r} does not exist (expected e.g. configs/quick.py)")
+    spec = importlib.util.spec_from_file_location(f"_moca_config_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as e:  # a syntax or import error inside the user's config file
+        raise ConfigError(f"config file {str(path)!r} failed to load: {type(e).__name__}: {e}") from e
+    if not hasattr(module, "get_config"):
+        raise ConfigError(f"config file {str(path)!r} defines no get_config() function")
+    cfg = module.get_config()
+    if not isinstance(cfg, Config):
+        raise ConfigError(f"{str(path)!r}: get_config() returned {type(cfg).__name__}, expected Config")
+    return apply_overrides(cfg, overrides or [])
+
+
+def _field_types(cls) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def valid_keys(cfg: Any = None, prefix: str = "") -> list[str]:
+    """Every dotted key of the config tree."""
+    cfg = Config() if cfg is None else cfg
+    keys = []
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(value):
+            keys += valid_keys(value, prefix + f.name + ".")
+        else:
+            keys.append(prefix + f.name)
+    return keys
+
+
+def _parse_bool(text: str) -> bool:
+    lowered = text.strip().lower()
+    if lowered in ("true", "1", "yes", "on"):
+        return True
+    if lowered in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(f"expected a boolean (true/false), got {text!r}")
+
+
+def _coerce(value: Any, tp: Any, key: str) -> Any:
+    """Convert `value` (a string from the command line or a JSON value) to type `tp`."""
+    origin = typing.get_origin(tp)
+    try:
+        if tp is bool:
+            return value if isinstance(value, bool) else _parse_bool(str(value))
+        if tp is int:
+            if isinstance(value, bool):
+                raise ValueError("expected an integer, got a boolean")
+            if isinstance(value, int):
+                return value
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            return int(str(value).strip())
+        if tp is float:
+            if isinstance(value, bool):
+                raise ValueError("expected a number, got a boolean")
+            return float(value)
+        if tp is str:
+            return str(value)
+        if origin is tuple:
+            (elem_tp, _ellipsis) = typing.get_args(tp)
+            if isinstance(value, str):
+                text = value.strip()
+                if text.startswith("["):
+                    value = json.loads(text)
+                else:
+                    value = [v for v in (s.strip() for s in text.strip("()").split(",")) if v]
+            return tuple(_coerce(v, elem_tp, key) for v in value)
+        if origin is dict:
+            key_tp, val_tp = typing.get_args(tp)
+            if isinstance(value, str):
+                text = value.strip()
+                if text.startswith("{"):
+                    value = json.loads(text)
+                else:  # train=200,valid_seen=40
+                    value = dict(kv.split("=", 1) for kv in text.split(",") if kv.strip())
+            return {_coerce(k, key_tp, key): _coerce(v, val_tp, key) for k, v in value.items()}
+    except (ValueError, TypeError, json.JSONDecodeError) as e:
+        raise ConfigError(f"config key {key!r}: cannot use {value!r} as {_type_name(tp)} ({e})") from None
+    raise ConfigError(f"config key {key!r}: unsupported field type {tp!r}")
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
+def _unknown_key_error(key: str, cfg: Config) -> ConfigError:
+    keys = valid_keys(cfg)
+    close = difflib.get_close_matches(key, keys, n=5, cutoff=0.5)
+    section = key.split(".")[0]
+    same_section = [k for k in keys if k.startswith(section + ".")]
+    hint = close or same_section or keys
+    return ConfigError(f"unknown config key {key!r}; valid keys nearby: {', '.join(hint)}")
+
+
+def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
+    """Apply `key=value` overrides; returns a new Config (the input is not modified)."""
+    cfg = from_dict(to_dict(cfg))
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} is not of the form key=value (e.g. train.batch_size=8)")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        set_value(cfg, key, text)
+    validate(cfg)
+    return cfg
+
+
+def set_value(cfg: Config, key: str, value: Any) -> None:
+    """Set one dotted key in place, converting the value to the field's type."""
+    *path, leaf = key.split(".")
+    node = cfg
+    for part in path:
+        if not dataclasses.is_dataclass(node) or part not in {f.name for f in dataclasses.fields(node)}:
+            raise _unknown_key_error(key, cfg)
+        node = getattr(node, part)
+    if not dataclasses.is_dataclass(node):
+        raise _unknown_key_error(key, cfg)
+    types_ = _field_types(type(node))
+    if leaf not in types_ or dataclasses.is_dataclass(getattr(node, leaf)):
+        raise _unknown_key_error(key, cfg)
+    setattr(node, leaf, _coerce(value, types_[leaf], key))
+
+
+_CHOICES = {
+    "data.source": ("sim", "alfred"),
+    "model.ipm_lang": ("goal", "instr", "goal_instr", "none"),
+    "model.apm_lang": ("goal", "instr", "goal_instr", "none"),
+    "perception.feature_dtype": ("float16", "float32"),
+    "eval.mask_generator": ("learned", "oracle", "precomputed"),
+    "eval.oe": ("code", "paper", "off"),
+    "eval.oe_feed": ("predicted", "executed"),
+}
+
+
+def validate(cfg: Config) -> None:
+    """Check value ranges and choices that types alone cannot express."""
+    for key, choices in _CHOICES.items():
+        section, leaf = key.split(".")
+        value = getattr(getattr(cfg, section), leaf)
+        if value not in choices:
+            raise ConfigError(f"config key {key!r} is {value!r}; expected one of {', '.join(choices)}")
+    positive = ["model.demb", "model.dhid", "model.attn_dim", "model.n_df", "model.df_kernel",
+                "train.batch_size", "train.epochs", "perception.image_size", "eval.max_steps",
+                "eval.max_fails", "eval.workers", "eval.batch_episodes", "env.frame_size"]
+    for key in positive:
+        section, leaf = key.split(".")
+        value = getattr(getattr(cfg, section), leaf)
+        if value <= 0:
+            raise ConfigError(f"config key {key!r} must be positive, got {value!r}")
+    if cfg.model.df_kernel % 2 != 1:
+        raise ConfigError(f"config key 'model.df_kernel' must be odd, got {cfg.model.df_kernel}")
+    for key in ("model.vis_dropout", "model.hstate_dropout", "model.lang_dropout",
+                "model.input_dropout", "model.actor_dropout"):
+        section, leaf = key.split(".")
+        value = getattr(getattr(cfg, section), leaf)
+        if not 0.0 <= value < 1.0:
+            raise ConfigError(f"config key {key!r} must be in [0, 1), got {value!r}")
+    if not cfg.data.feature_variants or cfg.data.feature_variants[0] != "orig":
+        raise ConfigError("config key 'data.feature_variants' must start with 'orig'")
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """A JSON-ready dict (tuples become lists)."""
+    out = {}
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = to_dict(value)
+        elif isinstance(value, tuple):
+            out[f.name] = list(value)
+        elif isinstance(value, dict):
+            out[f.name] = dict(value)
+        else:
+            out[f.name] = value
+    return out
+
+
+def from_dict(d: dict[str, Any], cls: type = Config, prefix: str = "") -> Any:
+    """Inverse of `to_dict`; unknown keys are an error, missing keys take their defaults."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"config section {prefix or '<root>'!r}: expected a mapping, got {type(d).__name__}")
+    types_ = _field_types(cls)
+    kwargs = {}
+    for key, value in d.items():
+        dotted = prefix + key
+        if key not in types_:
+            raise _unknown_key_error(dotted, Config())
+        tp = types_[key]
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+            kwargs[key] = from_dict(value, tp, dotted + ".")
+        else:
+            kwargs[key] = _coerce(value, tp, dotted)
+    return cls(**kwargs)
+
+
+def save_config(cfg: Config, path: str | os.PathLike) -> None:
+    """Write the resolved config as JSON (atomically)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(to_dict(cfg), indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def read_config_json(path: str | os.PathLike) -> Config:
+    """Read a config written by `save_config` (e.g. a run folder's config.json)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{str(path)!r} does not exist (expected a run's config.json)") from None
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{str(path)!r} is not valid JSON: {e}") from None
+    return from_dict(data)
+
+
+def config_hash(cfg: Config, *, sections: tuple[str, ...] | None = None) -> str:
+    """A short stable hash of the resolved config (or some of its sections), for caching."""
+    d = to_dict(cfg)
+    if sections is not None:
+        d = {k: d[k] for k in sections}
+    text = json.dumps(d, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def describe_keys() -> str:
+    """A help text listing every key with its default value."""
+    lines = []
+    for key in valid_keys():
+        node: Any = Config()
+        for part in key.split("."):
+            node = getattr(node, part)
+        lines.append(f"  {key} = {node!r}")
+    return "\n".join(lines)
+
+
+__all__ = [
+    "Config", "ConfigError", "DataConfig", "EnvConfig", "ModelConfig", "TrainConfig",
+    "PerceptionConfig", "EvalConfig", "load_config", "apply_overrides", "set_value", "validate",
+    "to_dict", "from_dict", "save_config", "read_config_json", "config_hash", "valid_keys",
+    "describe_keys",
+]
+

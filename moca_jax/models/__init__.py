@@ -1,0 +1,1 @@
+"""moca_jax.models"""

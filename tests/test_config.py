@@ -1,0 +1,70 @@
+import json
+
+import pytest
+
+from moca_jax.config import (Config, ConfigError, apply_overrides, config_hash, from_dict,
+                             load_config, read_config_json, save_config, to_dict)
+from tests.conftest import CONFIGS
+
+
+@pytest.mark.parametrize("name", ["default", "quick", "paper", "paper_code", "tiny"])
+def test_every_config_file_loads(name):
+    cfg = load_config(CONFIGS / f"{name}.py")
+    assert isinstance(cfg, Config) and cfg.name == name
+
+
+def test_paper_configs_hold_the_published_settings():
+    paper = load_config(CONFIGS / "paper.py")
+    assert (paper.train.lr, paper.train.epochs, paper.train.batch_size) == (1e-3, 30, 16)
+    assert paper.model.vis_dropout == paper.model.hstate_dropout == 0.2
+    code = load_config(CONFIGS / "paper_code.py")
+    assert (code.train.lr, code.train.epochs, code.train.batch_size, code.train.seed) == (1e-4, 50, 4, 123)
+    assert code.model.hstate_dropout == 0.3 and len(code.data.feature_variants) == 7
+    for cfg in (paper, code):
+        m = cfg.model
+        assert (m.demb, m.dhid, m.attn_dim, m.n_df, m.n_classes, m.n_actions) == (100, 512, 128, 3, 119, 15)
+        assert m.fpp and m.ocl and m.df and cfg.data.da and not m.teacher_forcing and not m.mask_padding
+
+
+def test_overrides_are_typed():
+    cfg = apply_overrides(Config(), ["train.batch_size=8", "model.fpp=false", "train.lr=3e-4",
+                                     "data.feature_variants=orig,colorswap1",
+                                     "data.sim_trajectories=train=5,valid_seen=2"])
+    assert cfg.train.batch_size == 8 and cfg.model.fpp is False and cfg.train.lr == 3e-4
+    assert cfg.data.feature_variants == ("orig", "colorswap1")
+    assert cfg.data.sim_trajectories == {"train": 5, "valid_seen": 2}
+    assert Config().train.batch_size == 4  # the input is not modified
+
+
+@pytest.mark.parametrize("override, message", [
+    ("train.batchsize=8", "train.batch_size"),
+    ("nope.x=1", "unknown config key"),
+    ("train.batch_size=eight", "'train.batch_size'"),
+    ("model.fpp=perhaps", "boolean"),
+    ("eval.oe=sometimes", "expected one of"),
+    ("train.batch_size=0", "positive"),
+    ("train", "key=value"),
+])
+def test_bad_overrides_give_one_clear_error(override, message):
+    with pytest.raises(ConfigError, match=message):
+        apply_overrides(Config(), [override])
+
+
+def test_json_round_trip_and_hash(tmp_path):
+    cfg = apply_overrides(Config(), ["model.dhid=64"])
+    save_config(cfg, tmp_path / "config.json")
+    back = read_config_json(tmp_path / "config.json")
+    assert back == cfg and config_hash(back) == config_hash(cfg)
+    assert config_hash(cfg) != config_hash(Config())
+    assert from_dict(json.loads(json.dumps(to_dict(cfg)))) == cfg
+
+
+def test_bad_config_files(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "missing.py")
+    (tmp_path / "nofn.py").write_text("x = 1\n")
+    with pytest.raises(ConfigError, match="get_config"):
+        load_config(tmp_path / "nofn.py")
+    (tmp_path / "broken.json").write_text("{")
+    with pytest.raises(ConfigError, match="not valid JSON"):
+        read_config_json(tmp_path / "broken.json")
