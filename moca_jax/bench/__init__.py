@@ -1,9 +1,11 @@
 """Benchmarks that print tables: `python -m moca_jax.bench [NAME ...]`.
 
 Each benchmark is a module `moca_jax/bench/<name>.py` with
-    add_arguments(parser)  -- its own options
+    add_arguments(parser)  -- optional; its own options, named `--<name>-...` so that the whole
+                              suite can share one parser
     run(args) -> list[dict] -- the rows it measured (each a flat dict of label -> value)
-and is listed in BENCHMARKS. Figures are medians over repeated runs after a warm-up; nothing here
+and is listed in BENCHMARKS. The common options (`--config`, `--batch`, `--repeats`,
+`--warmup`) are defined once in `__main__`. Figures are medians over repeated runs after a warm-up; nothing here
 is asserted by tests.
 """
 

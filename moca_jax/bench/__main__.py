@@ -29,6 +29,12 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("name", nargs="?", choices=list(BENCHMARKS), help="one benchmark (default: all)")
+    parser.add_argument("--config", action="append", default=None,
+                        help="config file(s) to benchmark (repeatable; each benchmark says its default)")
+    parser.add_argument("--batch", type=int, action="append", default=None,
+                        help="batch size(s) (repeatable; each benchmark says its default)")
+    parser.add_argument("--repeats", type=int, default=10, help="timed repetitions per figure (median reported)")
+    parser.add_argument("--warmup", type=int, default=2, help="untimed repetitions before timing")
     modules = {n: _load(n) for n in (names or BENCHMARKS)}
     for module in modules.values():
         if module is not None and hasattr(module, "add_arguments"):
