@@ -120,7 +120,13 @@ class TrainConfig:
     log_every: int = 10
     # Stop an epoch after this many steps (0 = full epoch); for quick checks.
     max_steps_per_epoch: int = 0
+    # Persistent XLA compilation cache folder (empty = off); reruns skip most compiles.
     compilation_cache: str = ".cache/jax"
+    # Also write `latest` every this many steps inside an epoch (0 = at epoch ends only), so a
+    # killed run loses at most this many steps. MOCA saves at epoch ends only.
+    checkpoint_every: int = 500
+    # Validation batch size (0 = batch_size); must divide over the devices like batch_size.
+    eval_batch_size: int = 0
 
 
 @dataclass
