@@ -136,11 +136,39 @@ class PerceptionConfig:
     # Encoder weights (.npz of Flax params, or a torchvision state dict .npz/.pt); empty = the
     # simulator-pretrained default, made by `python -m moca_jax.perception pretrain` if missing.
     encoder_weights: str = ""
+    # ResNet-18 base width (torchvision: 64, giving 512 channels); smaller only in tests.
+    encoder_width: int = 64
     # Feature dtype on disk: 'float16' halves the disk, 'float32' is exact.
     feature_dtype: str = "float16"
+    # Frames per encoder call in feature extraction (the last chunk is padded: one compile).
+    feature_batch_size: int = 32
+    # Seed of the augmentation draws (one generator per trajectory, variant and frame).
+    augment_seed: int = 0
+    # --- encoder pretraining on simulator frames of training scenes (no ImageNet here) ---
+    # Objective: per-cell class distribution of the output grid, from the instance frames.
     pretrain_steps: int = 2000
     pretrain_batch_size: int = 32
+    pretrain_lr: float = 1e-3
+    # Frames drawn from the training split (every `frame_stride`-th frame, at most this many),
+    # and from valid_unseen for the reported accuracy.
+    pretrain_max_frames: int = 4000
+    frame_stride: int = 3
+    eval_max_frames: int = 400
+    # Save a resumable checkpoint every this many steps.
+    checkpoint_every: int = 100
+    # --- instance segmenter (the mask generator for OCL; MOCA: a 119-class Mask R-CNN) ---
+    # Segmenter weights (.npz); empty = the simulator-trained default (made if missing).
+    segmenter_weights: str = ""
+    # Input and output resolution of the per-pixel class + boundary network.
+    segmenter_size: int = 128
+    segmenter_width: int = 32
     segmenter_steps: int = 2000
+    segmenter_batch_size: int = 16
+    segmenter_lr: float = 2e-3
+    # Connected components smaller than this many pixels (at frame size) are dropped.
+    segmenter_min_pixels: int = 16
+    # Detections below this score are dropped (MOCA's Mask R-CNN: box_score_thresh 0.05).
+    segmenter_score_threshold: float = 0.05
 
 
 @dataclass
