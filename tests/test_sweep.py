@@ -1,0 +1,278 @@
+"""Sweeps: interval statistics, the run cache, resuming after a failure, the table layout.
+
+Most tests drive `moca_jax.sweep` with stand-in train / evaluate functions (module-level, so that
+spawned `--jobs` workers can import them too); one runs the real tiny pipeline end to end.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from moca_jax import sweep
+from moca_jax.config import load_config
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = str(REPO / "configs" / "tiny.py")
+
+
+# ----------------------------------------------------------------------------------------------
+# statistics
+
+
+@pytest.mark.parametrize("df, expected", [(1, 12.706205), (2, 4.302653), (4, 2.776445),
+                                          (10, 2.228139), (30, 2.042272)])
+def test_t_quantile_matches_tables(df, expected):
+    assert sweep.student_t_ppf(0.975, df) == pytest.approx(expected, abs=1e-5)
+
+
+def test_t_quantile_symmetric_and_cdf_inverse():
+    assert sweep.student_t_ppf(0.025, 3) == pytest.approx(-sweep.student_t_ppf(0.975, 3))
+    assert sweep.student_t_cdf(sweep.student_t_ppf(0.9, 7), 7) == pytest.approx(0.9, abs=1e-9)
+    with pytest.raises(ValueError):
+        sweep.student_t_ppf(1.0, 3)
+
+
+def test_mean_interval():
+    mean, ci = sweep.mean_interval([10.0, 20.0, 30.0])
+    assert mean == 20.0
+    assert ci == pytest.approx(4.302653 * 10.0 / math.sqrt(3), rel=1e-6)
+    assert sweep.mean_interval([7.5]) == (7.5, None)  # one seed: just the value
+    assert sweep.mean_interval([3.0, 3.0])[1] == 0.0
+
+
+# ----------------------------------------------------------------------------------------------
+# stand-ins for the trainer and the evaluator
+
+
+def _log(path: Path, text: str) -> None:
+    with open(path, "a") as f:
+        f.write(text + "\n")
+
+
+def fake_train(cfg, run_dir):
+    """Records the call in <cache>/train_calls.log; fails for FAIL_ROW when the flag file exists."""
+    run_dir = Path(run_dir)
+    _log(run_dir.parent / "train_calls.log", f"{run_dir.name} {os.getpid()}")
+    if (run_dir.parent / "fail_fpp_false").exists() and not cfg.model.fpp:
+        raise RuntimeError("simulated crash")
+    (run_dir / "trained.txt").write_text("ok")
+    return run_dir
+
+
+def fake_metrics(cfg):
+    """Deterministic, config-dependent figures: fpp/ocl/df/da add points, the seed a little noise."""
+    base = 0.05 + 0.2 * cfg.model.fpp + 0.3 * cfg.model.ocl + 0.1 * cfg.model.df + 0.1 * cfg.data.da
+    base -= 0.05 * (not cfg.eval.ia) + 0.1 * (cfg.eval.oe == "off")
+    noise = 0.01 * (cfg.train.seed % 3)
+    return {"success_rate": base + noise, "goal_condition_rate": base + 0.1 + noise,
+            "plw_success_rate": (base + noise) / 2, "plw_goal_condition_rate": (base + 0.1 + noise) / 2,
+            "episodes": 4}
+
+
+def fake_evaluate(cfg, run_dir, out_dir):
+    assert (Path(run_dir) / "trained.txt").is_file(), "evaluated before training finished"
+    _log(Path(run_dir).parent / "eval_calls.log", f"{Path(run_dir).name} {Path(out_dir).name}")
+    m = fake_metrics(cfg)
+    return {split: {"all": m} for split in cfg.data.valid_splits}
+
+
+def fake_prepare(cfg):
+    pass
+
+
+@pytest.fixture
+def fakes(monkeypatch):
+    monkeypatch.setattr(sweep, "run_training", fake_train)
+    monkeypatch.setattr(sweep, "run_evaluation", fake_evaluate)
+    monkeypatch.setattr(sweep, "run_prepare", fake_prepare)
+
+
+def _calls(cache: Path, name: str) -> list[str]:
+    path = cache / name
+    return path.read_text().split("\n")[:-1] if path.exists() else []
+
+
+def _run(tmp_path, *extra):
+    cache, out = tmp_path / "cache", tmp_path / "out"
+    argv = ["--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress", *extra]
+    return sweep.main(argv), cache, out
+
+
+# ----------------------------------------------------------------------------------------------
+# caching and resuming
+
+
+def test_second_invocation_recomputes_nothing(tmp_path, fakes, capsys):
+    rc, cache, out = _run(tmp_path, "--preset", "table3", "--seeds", "2")
+    assert rc == 0
+    assert len(_calls(cache, "train_calls.log")) == 16
+    assert len(_calls(cache, "eval_calls.log")) == 16
+    first = json.loads((out / "sweep.json").read_text())
+    rc, _, _ = _run(tmp_path, "--preset", "table3", "--seeds", "2")
+    assert rc == 0
+    assert len(_calls(cache, "train_calls.log")) == 16, "a finished run was retrained"
+    assert len(_calls(cache, "eval_calls.log")) == 16, "a finished evaluation was recomputed"
+    second = json.loads((out / "sweep.json").read_text())
+    assert second["cached"] == 16
+    assert [r["summary"] for r in second["rows"]] == [r["summary"] for r in first["rows"]]
+    # A third seed trains only the new runs.
+    rc, _, _ = _run(tmp_path, "--preset", "table3", "--seeds", "3")
+    assert len(_calls(cache, "train_calls.log")) == 24
+
+
+def test_eval_only_ablations_reuse_the_trained_model(tmp_path, fakes):
+    rc, cache, out = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2")
+    assert rc == 0
+    assert len(_calls(cache, "train_calls.log")) == 2  # one training per seed serves all 3 rows
+    assert len(_calls(cache, "eval_calls.log")) == 6
+    # The full model of Table 3 row (a) is the same run: table3 trains only the other 7 rows.
+    rc, _, _ = _run(tmp_path, "--preset", "table3", "--seeds", "2")
+    assert len(_calls(cache, "train_calls.log")) == 2 + 14
+
+
+def test_failed_row_is_reported_and_resumed(tmp_path, fakes, capsys):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "fail_fpp_false").write_text("")
+    rc, _, out = _run(tmp_path, "--preset", "table3", "--rows", "a,b")
+    assert rc == 1  # the sweep finishes the other rows, then reports the failure
+    err = capsys.readouterr().err
+    assert "simulated crash" in err
+    table = (out / "table.md").read_text()
+    assert "(error)" in table
+    (cache / "fail_fpp_false").unlink()
+    rc, _, out = _run(tmp_path, "--preset", "table3", "--rows", "a,b")
+    assert rc == 0
+    names = _calls(cache, "train_calls.log")
+    assert len(names) == 3 and names[1].split()[0] == names[2].split()[0]  # only the failed run (b) ran again
+    assert "(error)" not in (out / "table.md").read_text()
+
+
+def test_unknown_row_and_bad_override_are_one_clear_error(tmp_path, fakes, capsys):
+    rc, _, _ = _run(tmp_path, "--preset", "table3", "--rows", "a,z")
+    assert rc == 2
+    assert "unknown row(s) z" in capsys.readouterr().err
+    rc, _, _ = _run(tmp_path, "--preset", "table3", "--set", "model.fppp=false")
+    assert rc == 2
+    assert "model.fppp" in capsys.readouterr().err
+
+
+def test_dry_run_runs_nothing(tmp_path, fakes, capsys):
+    rc, cache, out = _run(tmp_path, "--preset", "inputs", "--seeds", "2", "--dry-run")
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "model.use_vision=false" in text and text.count("todo") == 10
+    assert not cache.exists() and not out.exists()
+
+
+def test_parallel_jobs_match_serial(tmp_path, fakes):
+    serial_rc, _, serial_out = _run(tmp_path / "s", "--preset", "streams", "--seeds", "1")
+    rc, cache, out = _run(tmp_path / "p", "--preset", "streams", "--seeds", "1", "--jobs", "2",
+                          "--job-mem-gb", "0.01")
+    assert rc == serial_rc == 0
+    calls = _calls(cache, "train_calls.log")
+    assert len(calls) == 4
+    assert str(os.getpid()) not in {c.split()[1] for c in calls}, "runs did not go to worker processes"
+    serial = json.loads((serial_out / "sweep.json").read_text())["rows"]
+    parallel = json.loads((out / "sweep.json").read_text())["rows"]
+    assert [r["summary"] for r in parallel] == [r["summary"] for r in serial]
+
+
+def test_results_in_the_wrong_format_are_an_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(sweep, "run_training", fake_train)
+    monkeypatch.setattr(sweep, "run_prepare", fake_prepare)
+    monkeypatch.setattr(sweep, "run_evaluation", lambda cfg, run_dir, out_dir: {"valid_seen": {}})
+    rc, cache, _ = _run(tmp_path, "--preset", "ia_oe", "--rows", "full")
+    assert rc == 1
+    assert not list(cache.glob("*/sweep_eval/*/" + sweep.EVAL_DONE))  # nothing marked finished
+
+
+# ----------------------------------------------------------------------------------------------
+# the table
+
+
+def test_table_layout_and_values(tmp_path, fakes):
+    rc, cache, out = _run(tmp_path, "--preset", "table3", "--seeds", "3")
+    assert rc == 0
+    data = json.loads((out / "sweep.json").read_text())
+    assert [r["key"] for r in data["rows"]] == list("abcdefgh")
+    # Row (a): all components on; seeds 123, 124, 125 add 0, 1, 2 points (noise = seed % 3).
+    a = data["rows"][0]["summary"]["valid_seen"]["success_rate"]
+    expected = [100 * (0.75 + 0.01 * (s % 3)) for s in (123, 124, 125)]
+    assert a["values"] == pytest.approx(expected)
+    mean, ci = sweep.mean_interval(expected)
+    assert a["mean"] == pytest.approx(mean) and a["ci95"] == pytest.approx(ci)
+
+    lines = (out / "table.md").read_text().split("## Runs")[0].splitlines()
+    header = next(l for l in lines if l.startswith("| #"))
+    cols = [c.strip() for c in header.strip("|").split("|")]
+    assert cols[:5] == ["#", "FPP", "OCL", "DF", "DA"]
+    assert cols[5:9] == ["Seen Task", "Seen Task (paper)", "Seen Goal-Cond", "Seen Goal-Cond (paper)"]
+    assert cols[9:13] == ["Unseen Task", "Unseen Task (paper)", "Unseen Goal-Cond",
+                          "Unseen Goal-Cond (paper)"]
+    body = [l for l in lines if re.match(r"\| \([a-h]\)", l)]
+    assert len(body) == 8
+    first = [c.strip() for c in body[0].strip("|").split("|")]
+    assert first[1:5] == ["✓"] * 4
+    assert first[5] == f"{mean:.2f} ± {ci:.2f} ({mean / 2:.2f} ± {ci / 2:.2f})"
+    assert first[6] == "25.85 (18.95)"  # the paper's row (a), val seen
+    last = [c.strip() for c in body[7].strip("|").split("|")]
+    assert last[1:5] == ["", "", "✓", ""] and last[10] == "0.40 (0.20)"
+
+
+def test_one_seed_prints_the_value_alone():
+    summary = {"success_rate": {"mean": 12.5, "ci95": None, "n": 1},
+               "plw_success_rate": {"mean": 6.25, "ci95": None, "n": 1}}
+    assert sweep.format_cell(summary, "success_rate", "plw_success_rate") == "12.50 (6.25)"
+    assert sweep.format_cell({}, "success_rate", "plw_success_rate") == "-"
+
+
+def test_every_preset_resolves_on_the_shipped_configs(tmp_path):
+    for name in ("tiny.py", "quick.py", "paper.py"):
+        base = load_config(REPO / "configs" / name)
+        for preset in sweep.PRESETS.values():
+            units = sweep.plan(preset, base, [1], tmp_path)
+            assert len(units) == len(preset.rows)
+            # No two rows of a table may be the same experiment.
+            assert len({(u.train_key, u.eval_key) for u in units}) == len(units)
+
+
+# ----------------------------------------------------------------------------------------------
+# end to end on the real pipeline
+
+
+def _pipeline_available() -> bool:
+    try:
+        import moca_jax.evaluation.runner  # noqa: F401
+        import moca_jax.pipeline  # noqa: F401
+        import moca_jax.training.loop  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _pipeline_available(), reason="training / evaluation packages not in place yet")
+def test_table3_on_the_tiny_config_for_real(tmp_path):
+    import subprocess
+    import sys
+
+    cache, out = tmp_path / "cache", tmp_path / "out"
+    cmd = [sys.executable, "-m", "moca_jax.sweep", "--preset", "table3", "--seeds", "1",
+           "--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress",
+           "--set", "train.epochs=1", "--set", "eval.max_episodes=1"]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    data = json.loads((out / "sweep.json").read_text())
+    assert [r["key"] for r in data["rows"]] == list("abcdefgh")
+    for row in data["rows"]:
+        for split in ("valid_seen", "valid_unseen"):
+            stat = row["summary"][split]["success_rate"]
+            assert stat["n"] == 1 and 0.0 <= stat["mean"] <= 100.0
+    assert sum(1 for l in proc.stdout.splitlines() if re.match(r"\| \([a-h]\)", l)) == 8
