@@ -1,0 +1,90 @@
+"""Object-centric localisation (OCL) and instance association (IA), NumPy side (facts §3.3).
+
+At an interaction step the IPM's predicted class selects the mask generator's instances of that
+class; instance association picks one:
+
+- a class different from the last interaction's -> the highest-scoring instance;
+- the same class -> the instance whose mask centre (mean (row, col) of its non-zero pixels) is
+  nearest to the last interaction's centre.
+
+The state starts at prev_class = 0, prev_center = (0, 0) and is updated only on interaction
+steps that had a detection of the class. With `ia=False` the highest-scoring instance is always
+taken. A class with no instance gives no mask: the caller counts a failed interaction and sends
+an empty mask, which the env fails ("Bad interact mask"), as MOCA's zeros(300, 300) does.
+
+This is the project's one place that turns detections into the mask sent to the env; the other
+case (`model.ocl=False`: the model's own mask decoder) is `predicted_mask` below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import cv2
+import numpy as np
+
+
+class DetectionLike(Protocol):
+    """moca_jax.perception.masks.Detection: class_id, (H, W) mask, score."""
+
+    class_id: int
+    mask: np.ndarray
+    score: float
+
+
+@dataclass
+class IAState:
+    """Instance-association memory of one episode."""
+
+    prev_class: int = 0
+    prev_center: np.ndarray = field(default_factory=lambda: np.zeros(2, np.float64))
+
+
+def mask_center(mask: np.ndarray) -> np.ndarray:
+    """Mean (row, col) over every non-zero pixel (MOCA: mean(nonzero(m)), soft masks included)."""
+    rows, cols = np.nonzero(mask)
+    if rows.size == 0:  # an empty detection mask: no centre; put it infinitely far away
+        return np.full(2, np.inf)
+    return np.array([rows.mean(), cols.mean()], np.float64)
+
+
+def select_instance(detections: Sequence[DetectionLike], pred_class: int, state: IAState,
+                    ia: bool = True) -> tuple[DetectionLike | None, IAState]:
+    """The detection to interact with for `pred_class`, and the updated IA state.
+
+    Returns (None, state unchanged) when no detection has that class.
+    """
+    candidates = [d for d in detections if int(d.class_id) == int(pred_class)]
+    if not candidates:
+        return None, state
+    if not ia or state.prev_class != pred_class:
+        # highest confidence first; a stable sort keeps the generator's order among ties
+        order = sorted(range(len(candidates)), key=lambda i: -float(candidates[i].score))
+        chosen = candidates[order[0]]
+        center = mask_center(chosen.mask)
+    else:
+        centers = [mask_center(d.mask) for d in candidates]
+        dists = [float(np.sum((c - state.prev_center) ** 2)) for c in centers]
+        best = int(np.argsort(np.asarray(dists), kind="stable")[0])
+        chosen, center = candidates[best], centers[best]
+    return chosen, IAState(prev_class=int(pred_class), prev_center=center)
+
+
+def empty_mask(frame_size: tuple[int, int]) -> np.ndarray:
+    """The all-false mask sent for a class with no instance (the env fails it)."""
+    return np.zeros(frame_size, bool)
+
+
+def predicted_mask(mask_logits_SS: np.ndarray, frame_size: tuple[int, int],
+                   threshold: float = 0.5) -> np.ndarray:
+    """`model.ocl=False`: the model's own mask, sigmoid > threshold at the frame's resolution.
+
+    The probabilities are resized (bilinear) before thresholding, so a 32x32 decoder output
+    gives a smooth 300x300 mask rather than blocks.
+    """
+    probs = 1.0 / (1.0 + np.exp(-np.asarray(mask_logits_SS, np.float32)))
+    h, w = frame_size
+    if probs.shape != (h, w):
+        probs = cv2.resize(probs, (w, h), interpolation=cv2.INTER_LINEAR)
+    return probs > threshold
