@@ -1,0 +1,405 @@
+"""The training loop: epochs of jitted, donated train steps over padded trajectory batches,
+validation losses each epoch, orbax checkpoints, exact resume, data parallel over all devices.
+
+Run folder `<train.runs_dir>/<cfg.name>` (or the one given):
+  config.json      the resolved config (a resume must match it)
+  vocab.json       the word vocabulary the model was trained with
+  metrics.jsonl    one JSON record per log step ({"kind": "train", ...}) and per epoch
+                   ({"kind": "valid", ...})
+  checkpoints/     latest (full state), best_seen, best_unseen (params), see checkpoints.py
+
+Exact resume: data order is a pure function of (seed, epoch), the dropout key of step s is
+fold_in(key(seed), s), and `latest` stores the state plus the position in the epoch, the best
+losses and the partial log window, so a killed and resumed run writes the same parameters and
+the same metrics (timings aside) as one that never stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from moca_jax.config import Config, ConfigError, read_config_json, save_config, to_dict
+from moca_jax.training import sharding
+from moca_jax.training.checkpoints import CheckpointError, RunCheckpoints
+
+# Keys that may change between a run and its resume without changing what is computed.
+RESUME_SAFE_KEYS = ("name", "train.epochs", "train.log_every", "train.checkpoint_every",
+                    "train.runs_dir", "train.compilation_cache", "train.eval_batch_size")
+RESUME_SAFE_SECTIONS = ("eval",)  # evaluation settings do not touch training
+
+
+class ResumeError(CheckpointError):
+    """A run folder whose checkpoint cannot be resumed with this config."""
+
+
+# ----------------------------------------------------------------------------------------------
+# small helpers
+
+
+def run_dir_for(cfg: Config, run_dir: str | Path | None = None) -> Path:
+    return Path(run_dir) if run_dir is not None else Path(cfg.train.runs_dir) / cfg.name
+
+
+def learning_rate(cfg: Config, epoch: int) -> float:
+    """MOCA's step schedule: lr * factor ** (epoch // decay_epochs)."""
+    t = cfg.train
+    if t.lr_decay_epochs <= 0:
+        return t.lr
+    return t.lr * t.lr_decay_factor ** (epoch // t.lr_decay_epochs)
+
+
+def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and not (prefix == "data." and k == "sim_trajectories"):
+            out.update(_flatten(v, prefix + k + "."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def config_differences(old: Config, new: Config) -> list[str]:
+    """Keys whose values differ, ignoring those that do not change the computation."""
+    a, b = _flatten(to_dict(old)), _flatten(to_dict(new))
+    diffs = []
+    for key in sorted(set(a) | set(b)):
+        if key in RESUME_SAFE_KEYS or key.split(".")[0] in RESUME_SAFE_SECTIONS:
+            continue
+        if a.get(key) != b.get(key):
+            diffs.append(f"{key}: {a.get(key)!r} -> {b.get(key)!r}")
+    return diffs
+
+
+def _is_primary() -> bool:
+    return jax.process_index() == 0
+
+
+def _write_json_atomic(path: Path, obj: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+class MetricsWriter:
+    """Appends JSON lines; the byte size after each flush is the resume point."""
+
+    def __init__(self, path: Path, truncate_to: int | None):
+        self.path = path
+        if truncate_to is None:
+            path.write_text("")
+        else:
+            with open(path, "r+b") if path.exists() else open(path, "wb") as f:
+                f.truncate(truncate_to)
+        self.enabled = _is_primary()
+
+    def write(self, record: dict) -> None:
+        if self.enabled:
+            with open(self.path, "a") as f:
+                f.write(json.dumps(record, sort_keys=True) + "\n")
+
+    def size(self) -> int:
+        return self.path.stat().st_size if self.path.exists() else 0
+
+
+def _to_float(tree: dict) -> dict[str, float]:
+    return {k: float(v) for k, v in tree.items()}
+
+
+# ----------------------------------------------------------------------------------------------
+# model, state and the jitted steps
+
+
+@dataclass
+class Components:
+    """What the loop needs from the model and step packages, already jitted and sharded."""
+
+    state: Any  # the TrainState, replicated over the mesh
+    train_step: Callable  # (state, batch, key) -> (state, metrics); state donated
+    eval_step: Callable  # (params, batch) -> metrics (sums over the batch's valid rows)
+    abstract_state: Any  # restore target for orbax
+
+
+def build_components(cfg: Config, vocab_size: int, steps_per_epoch: int,
+                     example_batch: dict[str, np.ndarray], mesh) -> Components:
+    """Initialise the model (shapes first with eval_shape, then the real arrays directly on the
+    mesh) and jit the train/eval steps with the batch sharded and the state replicated."""
+    from moca_jax.models import build_model
+    from moca_jax.training import step as step_lib
+
+    model = build_model(cfg.model, vocab_size, train=True)
+    eval_model = build_model(cfg.model, vocab_size, train=False)
+    tx = step_lib.make_optimizer(cfg.train, steps_per_epoch)
+    repl, batch_sh = sharding.replicated(mesh), sharding.batch_sharding(mesh)
+    init_key = jax.random.PRNGKey(cfg.train.seed)
+
+    def init(key, batch):
+        p_key, d_key = jax.random.split(key)
+        variables = model.init({"params": p_key, "dropout": d_key}, batch)
+        return step_lib.TrainState.create(apply_fn=model.apply, params=variables["params"], tx=tx)
+
+    example = {k: jnp.asarray(v) for k, v in example_batch.items()}
+    state = jax.jit(init, out_shardings=repl)(init_key, example)
+    abstract_state = sharding.abstract_like(state, mesh)
+
+    train_fn = step_lib.make_train_step(model, cfg)
+    eval_fn = step_lib.make_eval_step(eval_model, cfg)
+
+    def train_step(state, batch, key):
+        return train_fn(state, batch, jax.random.fold_in(key, state.step))
+
+    train_step = jax.jit(train_step, in_shardings=(repl, batch_sh, repl),
+                         out_shardings=(repl, repl), donate_argnums=(0,))
+    eval_step = jax.jit(eval_fn, in_shardings=(repl, batch_sh), out_shardings=repl)
+    return Components(state, train_step, eval_step, abstract_state)
+
+
+# ----------------------------------------------------------------------------------------------
+# validation
+
+
+def evaluate_split(comp: Components, state, prepared, split: str, batch_size: int, mesh,
+                   progress: bool) -> dict[str, float]:
+    """Mean validation losses and accuracies over a split (filler rows excluded).
+
+    The eval step returns per-batch sums and counts (`*_sum`, `*_count`); dividing the totals
+    gives exact means over samples / steps, independent of how the split was batched."""
+    totals: dict[str, float] = {}
+    batches = prepared.valid_batches(split, batch_size)
+    bar = tqdm(batches, total=prepared.num_valid_batches(split, batch_size), leave=False,
+               desc=f"eval {split}", disable=not (progress and _is_primary()))
+    pending = None
+    for batch in bar:
+        out = comp.eval_step(state.params, sharding.shard_batch(batch, mesh))
+        if pending is not None:  # fetch one batch late, keeping the device busy
+            for k, v in jax.device_get(pending).items():
+                totals[k] = totals.get(k, 0.0) + float(v)
+        pending = out
+    if pending is not None:
+        for k, v in jax.device_get(pending).items():
+            totals[k] = totals.get(k, 0.0) + float(v)
+    return summarise_eval(totals)
+
+
+def summarise_eval(totals: dict[str, float]) -> dict[str, float]:
+    """{name_sum, name_count} -> {name: sum / count}; `loss` is the sum of the loss terms."""
+    out = {}
+    for key, value in totals.items():
+        if key.endswith("_sum"):
+            name = key[:-4]
+            count = totals.get(name + "_count", 0.0)
+            out[name] = value / count if count else float("nan")
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the loop
+
+
+def _prepare_run_dir(cfg: Config, run_dir: Path, fresh: bool, vocab_path: Path) -> dict | None:
+    """Create or check the run folder; returns the `latest` meta to resume from, or None."""
+    ckpt_dir = run_dir / "checkpoints"
+    if fresh and _is_primary() and run_dir.exists():
+        for name in ("checkpoints", "metrics.jsonl", "config.json", "vocab.json"):
+            p = run_dir / name
+            shutil.rmtree(p) if p.is_dir() else p.unlink(missing_ok=True)
+    resume_meta = None
+    if not fresh and (ckpt_dir / "latest").is_dir():
+        ckpts = RunCheckpoints(run_dir, create=False)
+        try:
+            resume_meta = ckpts.meta("latest")
+        finally:
+            ckpts.close()
+    if resume_meta is not None:
+        try:
+            old = read_config_json(run_dir / "config.json")
+        except ConfigError as e:
+            raise ResumeError(f"cannot resume {str(run_dir)!r}: {e}; start fresh with --fresh") from None
+        diffs = config_differences(old, cfg)
+        if diffs:
+            raise ResumeError(
+                f"{str(run_dir)!r} holds a run with a different config, refusing to resume; "
+                f"differing keys: {'; '.join(diffs)}. Run with the same config to resume, or "
+                f"start over with --fresh (train(..., fresh=True)) or another --run-dir")
+    if _is_primary():
+        run_dir.mkdir(parents=True, exist_ok=True)
+        save_config(cfg, run_dir / "config.json")
+        tmp = run_dir / "vocab.json.tmp"
+        shutil.copyfile(vocab_path, tmp)
+        os.replace(tmp, run_dir / "vocab.json")
+    return resume_meta
+
+
+def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True, *,
+          fresh: bool = False, prepared=None,
+          on_step: Callable[[int], None] | None = None) -> Path:
+    """Train `cfg` into `run_dir` (default `<train.runs_dir>/<cfg.name>`), resuming from its
+    `latest` checkpoint when there is one. Returns the run folder.
+
+    `prepared`: a `moca_jax.pipeline.Prepared` (default: `pipeline.prepare(cfg)`, which builds
+    the data, encoder and features that are missing). `on_step(global_step)` is called after
+    every step (after any checkpoint of that step); an exception raised there stops training as
+    a kill would, and `KeyboardInterrupt` saves `latest` before stopping."""
+    t = cfg.train
+    sharding.enable_compilation_cache(t.compilation_cache)
+    run_dir = run_dir_for(cfg, run_dir)
+    if prepared is None:
+        from moca_jax import pipeline
+        prepared = pipeline.prepare(cfg, progress=progress)
+
+    mesh = sharding.make_mesh()
+    sharding.check_batch_size(t.batch_size, mesh)
+    eval_bs = t.eval_batch_size or t.batch_size
+    sharding.check_batch_size(eval_bs, mesh, key="train.eval_batch_size")
+
+    resume_meta = _prepare_run_dir(cfg, run_dir, fresh, prepared.vocab_path)
+    steps_per_epoch = prepared.num_train_batches(t.batch_size)
+    if t.max_steps_per_epoch:
+        steps_per_epoch = min(steps_per_epoch, t.max_steps_per_epoch)
+    if steps_per_epoch == 0:
+        raise ConfigError(f"no training batches: the training split of {prepared.root!s} has "
+                          f"{prepared.num_train_samples()} samples for batch size {t.batch_size}")
+
+    comp = build_components(cfg, prepared.vocab_size, steps_per_epoch,
+                            prepared.example_batch(t.batch_size), mesh)
+    ckpts = RunCheckpoints(run_dir)
+    state = comp.state
+    start_epoch, start_index = 0, 0
+    best = {"valid_seen": math.inf, "valid_unseen": math.inf}
+    window: dict[str, float] = {}
+    window_steps = 0
+    if resume_meta is not None:
+        state, resume_meta = ckpts.restore("latest", comp.abstract_state)
+        start_epoch, start_index = resume_meta["epoch"], resume_meta["index"]
+        best = {k: (math.inf if v is None else v) for k, v in resume_meta["best"].items()}
+        window, window_steps = resume_meta["window"], resume_meta["window_steps"]
+    metrics = MetricsWriter(run_dir / "metrics.jsonl",
+                            None if resume_meta is None else resume_meta["metrics_bytes"])
+    base_key = sharding.replicate(jax.random.PRNGKey(t.seed + 1), mesh)
+    global_step = start_epoch * steps_per_epoch + start_index
+
+    def latest_meta(epoch: int, index: int) -> dict:
+        return {"epoch": epoch, "index": index, "step": global_step,
+                "steps_per_epoch": steps_per_epoch,
+                "best": {k: (None if math.isinf(v) else v) for k, v in best.items()},
+                "window": window, "window_steps": window_steps,
+                "metrics_bytes": metrics.size(), "seed": t.seed}
+
+    def save_latest(epoch: int, index: int) -> None:
+        ckpts.save("latest", global_step, state, latest_meta(epoch, index))
+
+    pending = None  # (metrics on device) of the previous step, fetched one step late
+    timer = [time.perf_counter(), 0]  # window start, steps in the timing window
+
+    def absorb(device_metrics, epoch: int) -> None:
+        """Add one step's metrics to the log window; write a record at log steps."""
+        nonlocal window, window_steps
+        host = _to_float(jax.device_get(device_metrics))
+        for k, v in host.items():
+            window[k] = window.get(k, 0.0) + v
+        window_steps += 1
+
+    def log_if_due(step: int, epoch: int, bar) -> None:
+        nonlocal window, window_steps
+        if window_steps == 0 or (step % t.log_every and step % steps_per_epoch):
+            return
+        elapsed = time.perf_counter() - timer[0]
+        sps = timer[1] / elapsed if elapsed > 0 and timer[1] else 0.0
+        record = {"kind": "train", "step": step, "epoch": epoch, "lr": learning_rate(cfg, epoch),
+                  "steps_per_s": sps, **{k: v / window_steps for k, v in window.items()}}
+        metrics.write(record)
+        if bar is not None:
+            bar.set_postfix(loss=f"{record.get('loss', float('nan')):.4f}", sps=f"{sps:.2f}")
+        window, window_steps = {}, 0
+        timer[0], timer[1] = time.perf_counter(), 0
+
+    def flush(epoch: int, bar) -> None:
+        nonlocal pending
+        if pending is not None:
+            m, s = pending
+            pending = None
+            absorb(m, epoch)
+            log_if_due(s, epoch, bar)
+
+    epoch = start_epoch
+    index = start_index
+    try:
+        for epoch in range(start_epoch, t.epochs):
+            first = start_index if epoch == start_epoch else 0
+            bar = tqdm(total=steps_per_epoch, initial=first, desc=f"epoch {epoch + 1}/{t.epochs}",
+                       disable=not (progress and _is_primary()), dynamic_ncols=True)
+            timer[0], timer[1] = time.perf_counter(), 0
+            epoch_start = time.perf_counter()
+            index = first
+            for batch in prepared.train_batches(epoch, t.batch_size, start=first,
+                                                limit=steps_per_epoch):
+                new_state, step_metrics = comp.train_step(
+                    state, sharding.shard_batch(batch, mesh), base_key)
+                state, global_step, index = new_state, global_step + 1, index + 1
+                timer[1] += 1
+                flush(epoch, bar)  # the previous step's metrics: it has finished by now
+                pending = (step_metrics, global_step)
+                bar.update(1)
+                if t.checkpoint_every and global_step % t.checkpoint_every == 0 \
+                        and index < steps_per_epoch:
+                    flush(epoch, bar)
+                    save_latest(epoch, index)
+                if on_step is not None:
+                    on_step(global_step)
+            flush(epoch, bar)
+            bar.close()
+            train_time = time.perf_counter() - epoch_start
+
+            record = {"kind": "valid", "epoch": epoch, "step": global_step,
+                      "train_time_s": train_time}
+            for split in prepared.valid_splits:
+                record[split] = evaluate_split(comp, state, prepared, split, eval_bs, mesh, progress)
+            for split, slot in (("valid_seen", "best_seen"), ("valid_unseen", "best_unseen")):
+                loss = record.get(split, {}).get("loss", math.nan)
+                if split in record and loss < best[split]:
+                    best[split] = loss
+                    record[slot] = True
+                    ckpts.save(slot, global_step, state.params,
+                               {"epoch": epoch, "step": global_step, "loss": loss, "split": split})
+            record["eval_time_s"] = time.perf_counter() - epoch_start - train_time
+            metrics.write(record)
+            if progress and _is_primary():
+                tqdm.write(_epoch_line(epoch, t.epochs, record, prepared.valid_splits))
+            index = 0
+            save_latest(epoch + 1, 0)
+    except KeyboardInterrupt:
+        # Save where we are, unless the interrupt hit inside a step (its input was donated).
+        if not any(getattr(x, "is_deleted", lambda: False)() for x in jax.tree.leaves(state)):
+            flush(epoch, None)  # the pending step is in `state`: log it too
+            save_latest(epoch, index)
+            if _is_primary():
+                tqdm.write(f"interrupted: saved {run_dir / 'checkpoints' / 'latest'} at step "
+                           f"{global_step}; run the same command again to resume")
+        raise
+    finally:
+        ckpts.close()
+    return run_dir
+
+
+def _epoch_line(epoch: int, epochs: int, record: dict, splits) -> str:
+    parts = [f"epoch {epoch + 1}/{epochs}"]
+    for split in splits:
+        r = record.get(split, {})
+        parts.append(f"{split}: loss {r.get('loss', float('nan')):.4f}"
+                     + (f" act-acc {r['action_acc']:.3f}" if "action_acc" in r else ""))
+    return "  ".join(parts)
+
+
+__all__ = ["train", "learning_rate", "config_differences", "evaluate_split", "summarise_eval",
+           "run_dir_for", "build_components", "Components", "ResumeError", "RESUME_SAFE_KEYS"]

@@ -1,0 +1,127 @@
+"""Small inputs for the training-loop tests: trajectory batches in the contract's format
+(docs/contracts.md §3) built from random numbers, so the loop is tested without the simulator,
+preprocessing or the encoder."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from moca_jax.config import load_config
+from moca_jax.pipeline import Prepared
+
+REPO = Path(__file__).resolve().parents[2]
+VOCAB_SIZE = 24
+
+
+def tiny_config(tmp_path: Path, *overrides: str):
+    """configs/tiny.py with the run and cache folders under tmp_path; CPU-fast settings."""
+    return load_config(REPO / "configs" / "tiny.py", [
+        f"train.runs_dir={tmp_path / 'runs'}",
+        # One cache for the whole test session: later runs skip the compiles.
+        f"train.compilation_cache={os.environ.get('MOCA_TEST_JAX_CACHE', tmp_path / 'jax_cache')}",
+        "train.epochs=2", "train.batch_size=4", "train.log_every=2", "train.checkpoint_every=0",
+        "model.vis_dropout=0.3", *overrides])
+
+
+def _sample(rng: np.random.Generator, T: int, feat_shape) -> dict:
+    n = int(rng.integers(3, T + 1))
+    actions = rng.integers(3, 15, size=n)
+    actions[-1] = 2  # <<stop>>
+    interact = rng.random(n) < 0.4
+    interact[-1] = False
+    return {
+        "goal": rng.integers(5, VOCAB_SIZE, size=int(rng.integers(2, 5))).tolist() + [2],
+        "instr": rng.integers(5, VOCAB_SIZE, size=int(rng.integers(4, 9))).tolist() + [3],
+        "actions": actions, "interact": interact,
+        "classes": np.where(interact, rng.integers(1, 119, size=n), 0),
+        "progress": (np.arange(n) + 1) / n, "subgoal": np.sort(rng.integers(0, 4, size=n)) / 25,
+        "frames": rng.standard_normal((n, *feat_shape)).astype(np.float32),
+    }
+
+
+def _collate(samples, batch_size: int, T: int, Lg: int = 6, Li: int = 10,
+             feat_shape=(2, 2, 8), mask_size: int = 16) -> dict:
+    B = batch_size
+    out = {
+        "goal": np.zeros((B, Lg), np.int32), "goal_len": np.zeros(B, np.int32),
+        "instr": np.zeros((B, Li), np.int32), "instr_len": np.zeros(B, np.int32),
+        "goal_instr": np.zeros((B, Lg + Li), np.int32), "goal_instr_len": np.zeros(B, np.int32),
+        "frames": np.zeros((B, T, *feat_shape), np.float32),
+        "actions": np.zeros((B, T), np.int32), "length": np.zeros(B, np.int32),
+        "interact": np.zeros((B, T), bool), "classes": np.zeros((B, T), np.int32),
+        "subgoal": np.zeros((B, T), np.float32), "progress": np.zeros((B, T), np.float32),
+        "masks": np.zeros((B, T, mask_size, mask_size), bool),
+        "sample_valid": np.zeros(B, bool),
+    }
+    for i, s in enumerate(samples):
+        n, g, ins = len(s["actions"]), s["goal"], s["instr"]
+        gi = g + ins
+        out["goal"][i, :len(g)], out["goal_len"][i] = g, len(g)
+        out["instr"][i, :len(ins)], out["instr_len"][i] = ins, len(ins)
+        out["goal_instr"][i, :len(gi)], out["goal_instr_len"][i] = gi, len(gi)
+        out["frames"][i, :n] = s["frames"]
+        out["actions"][i, :n], out["length"][i] = s["actions"], n
+        out["interact"][i, :n], out["classes"][i, :n] = s["interact"], s["classes"]
+        out["subgoal"][i, :n], out["progress"][i, :n] = s["subgoal"], s["progress"]
+        out["masks"][i, :n, 2:5, 3:7] = s["interact"][:, None, None]
+        out["sample_valid"][i] = True
+    return out
+
+
+def synthetic_prepared(tmp_path: Path, n_train: int = 16, n_valid: int = 5, T: int = 8,
+                       seed: int = 0, valid_offset: float = 0.0, feat_shape=(2, 2, 8),
+                       mask_size: int = 16) -> Prepared:
+    """A Prepared of random trajectories. `valid_offset` shifts valid_unseen's features, so
+    its loss differs from valid_seen's (for the checkpoint-selection test)."""
+    from moca_jax.data.vocab import SPECIALS, WordVocab
+
+    rng = np.random.default_rng(seed)
+    train = [_sample(rng, T, feat_shape) for _ in range(n_train)]
+    seen = [_sample(rng, T, feat_shape) for _ in range(n_valid)]
+    unseen = [_sample(rng, T, feat_shape) for _ in range(n_valid)]
+    for s in unseen:
+        s["frames"] = s["frames"] + valid_offset
+    vocab_path = tmp_path / "vocab.json"
+    WordVocab(list(SPECIALS) + [f"w{i}" for i in range(VOCAB_SIZE - len(SPECIALS))]).save(vocab_path)
+    return Prepared(root=tmp_path, vocab_path=vocab_path, vocab_size=VOCAB_SIZE,
+                    train_samples=train, valid_samples={"valid_seen": seen, "valid_unseen": unseen},
+                    collate=lambda s, b: _collate(s, b, T, feat_shape=feat_shape, mask_size=mask_size),
+                    seed=seed)
+
+
+def strip_timings(records: list[dict]) -> list[dict]:
+    """Metrics without the wall-clock fields (which differ between any two runs)."""
+    drop = {"steps_per_s", "train_time_s", "eval_time_s"}
+    return [{k: v for k, v in r.items() if k not in drop} for r in records]
+
+
+def run_script(code: str, env_extra: dict | None = None, timeout: int = 300) -> str:
+    """Run Python code in a fresh interpreter (for forced device counts); returns stdout."""
+    env = dict(os.environ, **(env_extra or {}))
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=timeout, cwd=REPO)
+    if proc.returncode:
+        raise AssertionError(f"subprocess failed ({proc.returncode}):\n{proc.stderr[-4000:]}")
+    return proc.stdout
+
+
+def load_params_npz(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as f:
+        return dict(f)
+
+
+def flat_params(params) -> dict[str, np.ndarray]:
+    import jax
+    leaves = jax.tree_util.tree_flatten_with_path(params)[0]
+    return {jax.tree_util.keystr(k): np.asarray(v) for k, v in leaves}
+
+
+__all__ = ["tiny_config", "synthetic_prepared", "strip_timings", "run_script", "flat_params",
+           "load_params_npz", "json"]
