@@ -57,6 +57,13 @@ class DataConfig:
     drop_not_perfect: bool = True
     # Use at most this many training annotations (0 = all); for quick experiments.
     max_train_annotations: int = 0
+    # Splits the word vocabulary is built from: 'train' (the training language only) or 'all'
+    # (every split of the split file, tests included, in file order: MOCA's pp.vocab, 2,360 words).
+    vocab_from: str = "train"
+    # ALFRED issue #84: after merging the last two action segments of an annotation whose
+    # high_descs are one short, renumber low_to_high_idx so it stays contiguous (ALFRED HEAD's
+    # intent). False keeps the plan's indices, as MOCA's fork of ALFRED does.
+    fix_merged_high_idx: bool = True
 
 
 @dataclass
@@ -186,6 +193,8 @@ class EvalConfig:
     oe_epsilon: float = 1e-3
     # Which action is fed back to the model after evasion: 'predicted' (MOCA's code) or 'executed'.
     oe_feed: str = "predicted"
+    # The same choice in the subgoal evaluation: MOCA's eval_subgoals.py feeds the executed action.
+    subgoal_oe_feed: str = "executed"
     # Threshold on the predicted mask when model.ocl=False.
     mask_threshold: float = 0.5
     workers: int = 1
@@ -347,12 +356,14 @@ def set_value(cfg: Config, key: str, value: Any) -> None:
 
 _CHOICES = {
     "data.source": ("sim", "alfred"),
+    "data.vocab_from": ("train", "all"),
     "model.ipm_lang": ("goal", "instr", "goal_instr", "none"),
     "model.apm_lang": ("goal", "instr", "goal_instr", "none"),
     "perception.feature_dtype": ("float16", "float32"),
     "eval.mask_generator": ("learned", "oracle", "precomputed"),
     "eval.oe": ("code", "paper", "off"),
     "eval.oe_feed": ("predicted", "executed"),
+    "eval.subgoal_oe_feed": ("predicted", "executed"),
 }
 
 
