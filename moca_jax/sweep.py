@@ -42,6 +42,7 @@ METRICS = (("success_rate", "plw_success_rate", "Task"),
 TRAIN_DONE = "sweep_train_done.json"
 EVAL_DONE = "sweep_eval_done.json"
 EVAL_RESULTS = "sweep_results.json"
+LOCK = "sweep.lock"
 
 
 class SweepError(RuntimeError):
@@ -314,6 +315,51 @@ def execute_group(units: list[Unit], train_fn: Callable | None = None,
     train_fn = train_fn or run_training
     eval_fn = eval_fn or run_evaluation
     first = units[0]
+    owner = _lock(first.run_dir)
+    if owner is not None:
+        return [{"train_key": u.train_key, "eval_key": u.eval_key,
+                 "error": f"busy: another sweep (pid {owner}) is computing this run; rerun afterwards"}
+                for u in units]
+    try:
+        return _execute_locked(units, train_fn, eval_fn)
+    finally:
+        (first.run_dir / LOCK).unlink(missing_ok=True)
+
+
+def _lock(run_dir: Path) -> int | None:
+    """Take the run's lock file; returns the owner's pid if another live process holds it."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    path = run_dir / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                pid = int(path.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _alive(pid):
+                return pid
+            path.unlink(missing_ok=True)  # stale: its sweep was killed
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return None
+    return 0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable) -> list[dict]:
+    first = units[0]
     records = []
     try:
         if not first.trained:
@@ -384,7 +430,13 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dic
     for g in todo:
         key = config_hash(g[0].cfg, sections=DATA_SECTIONS)
         if key not in prepared and not g[0].trained:
-            run_prepare(g[0].cfg)
+            try:
+                run_prepare(g[0].cfg)
+            except Exception as e:  # noqa: BLE001 -- no row of this dataset can run: say why once
+                traceback.print_exc()
+                err = f"data preparation failed: {type(e).__name__}: {e}"
+                return [{"train_key": u.train_key, "eval_key": u.eval_key, "error": err}
+                        for grp in todo for u in grp]
             prepared.add(key)
     records: list[dict] = []
     bar = tqdm(total=len(todo), desc="sweep runs", unit="run", disable=not progress)
@@ -580,6 +632,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--cache", default="",
                         help="run cache shared by all sweeps (default <train.runs_dir>/sweep)")
     parser.add_argument("--dry-run", action="store_true", help="list the rows, their configs and cache state; run nothing")
+    parser.add_argument("--collect", action="store_true",
+                        help="compute nothing: print and write the table from the runs already cached "
+                             "(e.g. while the sweep still runs in another process)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -624,7 +679,7 @@ def main(argv: list[str] | None = None) -> int:
     if jobs < args.jobs:
         print(f"note: --jobs {args.jobs} lowered to {jobs} (free memory / --job-mem-gb)", file=sys.stderr)
     cached = sum(1 for u in units if u.trained and u.evaluated)
-    records = execute(units, jobs=jobs, progress=not args.no_progress)
+    records = [] if args.collect else execute(units, jobs=jobs, progress=not args.no_progress)
     errors = {(r["train_key"], r["eval_key"]): r["error"] for r in records if "error" in r}
     summary_rows = summarise(preset, units, splits, errors)
     meta = {"preset": preset.name, "title": preset.title, "config": args.config,

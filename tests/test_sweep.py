@@ -276,3 +276,25 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
             stat = row["summary"][split]["success_rate"]
             assert stat["n"] == 1 and 0.0 <= stat["mean"] <= 100.0
     assert sum(1 for l in proc.stdout.splitlines() if re.match(r"\| \([a-h]\)", l)) == 8
+
+
+def test_a_run_locked_by_a_live_sweep_is_skipped_and_a_stale_lock_taken_over(tmp_path, fakes):
+    base = load_config(TINY)
+    [unit] = sweep.plan(sweep.IA_OE, base, [5], tmp_path / "cache", ["full"])
+    unit.run_dir.mkdir(parents=True)
+    (unit.run_dir / sweep.LOCK).write_text(str(os.getpid()))  # a live process holds it
+    [record] = sweep.execute_group([unit])
+    assert "busy" in record["error"] and not unit.trained
+    (unit.run_dir / sweep.LOCK).write_text("999999999")  # no such process: stale
+    [record] = sweep.execute_group([unit])
+    assert "error" not in record and unit.trained and unit.evaluated
+    assert not (unit.run_dir / sweep.LOCK).exists()
+
+
+def test_collect_computes_nothing(tmp_path, fakes):
+    rc, cache, out = _run(tmp_path, "--preset", "ia_oe", "--rows", "full")
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--collect")
+    assert rc == 0
+    assert len(_calls(cache, "train_calls.log")) == 1 and len(_calls(cache, "eval_calls.log")) == 1
+    rows = json.loads((out / "sweep.json").read_text())["rows"]
+    assert [r["summary"]["valid_seen"] != {} for r in rows] == [True, False, False]
