@@ -258,10 +258,13 @@ def _pipeline_available() -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _pipeline_available(), reason="training / evaluation packages not in place yet")
 def test_table3_on_the_tiny_config_for_real(tmp_path):
     import subprocess
     import sys
+
+    # Checked here, not in a skipif: spawned --jobs workers import this module and must stay light.
+    if not _pipeline_available():
+        pytest.skip("training / evaluation packages not in place yet")
 
     cache, out = tmp_path / "cache", tmp_path / "out"
     cmd = [sys.executable, "-m", "moca_jax.sweep", "--preset", "table3", "--seeds", "1",
