@@ -1,0 +1,364 @@
+"""The evaluation runner: parallel, resumable, one JSON line per finished episode.
+
+    evaluate(cfg, run_dir=..., agent="model"|"expert"|"random", data_root=..., splits=[...],
+             out_dir=..., workers=N, subgoals=False) -> {split: {"all": metrics, task_type: ...}}
+
+Episodes are the split file's entries (one per annotation, `(task, repeat_idx)`), in file order.
+They are cut into groups of `eval.batch_episodes` that step in lockstep; groups go to `workers`
+spawned processes (each builds its agent and envs once). Only this process writes the results:
+`<out>/<split>.jsonl` (and `<split>.subgoals.jsonl`), appended, flushed and fsynced per group,
+so a killed evaluation resumes where it stopped and no episode is lost, duplicated or dropped.
+`<out>/eval_meta.json` pins what produced the lines (agent, run, eval settings): resuming with
+different settings is an error instead of a mixed table. The metrics go to `<out>/results.json`.
+
+Departure from MOCA (documented, deliberate): an episode that raises is a recorded failure.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import os
+import time
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from tqdm import tqdm
+
+from moca_jax.config import Config, ConfigError, apply_overrides, from_dict, to_dict
+from moca_jax.evaluation import metrics
+from moca_jax.evaluation.store import ResultsLog, write_json_atomic, task_key
+
+AGENTS = ("model", "expert", "random")
+RESULTS_FILE = "results.json"
+META_FILE = "eval_meta.json"
+
+# Step limits of MOCA's validation driver and of ALFRED's leaderboard script (facts §3.1).
+PRESETS: dict[str, list[str]] = {
+    "valid": ["eval.max_steps=400", "eval.max_fails=10"],
+    "leaderboard": ["eval.max_steps=1000", "eval.max_fails=10"],
+}
+
+# Eval settings that do not change any episode's result (so a resume may change them).
+_NEUTRAL_EVAL_KEYS = ("workers", "batch_episodes", "max_episodes")
+
+
+class EvalError(RuntimeError):
+    """A bad evaluation request (missing run or data, a resume with other settings)."""
+
+
+def apply_preset(cfg: Config, preset: str | None) -> Config:
+    if not preset:
+        return cfg
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; expected one of {', '.join(PRESETS)}")
+    return apply_overrides(cfg, PRESETS[preset])
+
+
+# ----------------------------------------------------------------------------------------------
+# what to run
+
+
+@dataclasses.dataclass(frozen=True)
+class WorkItem:
+    split: str
+    task: str
+    repeat_idx: int
+    subgoal_idx: int | None = None
+
+    @property
+    def key(self) -> tuple:
+        base = (self.task, self.repeat_idx)
+        return base if self.subgoal_idx is None else base + (self.subgoal_idx,)
+
+
+def list_episodes(data_root: Path, splits_file: str, split: str, max_episodes: int = 0) -> list[tuple[str, int]]:
+    """(task, repeat_idx) of a split in split-file order (the first `max_episodes` if > 0)."""
+    from moca_jax.data import schema
+
+    path = schema.resolve_splits_file(data_root, splits_file or None)
+    entries = schema.load_splits(path)
+    if split not in entries:
+        raise EvalError(f"split {split!r} is not in {path}; it has {', '.join(entries) or 'none'}")
+    out = [(e.task, e.repeat_idx) for e in entries[split]]
+    return out[:max_episodes] if max_episodes > 0 else out
+
+
+def load_traj(data_root: Path, split: str, task: str) -> dict:
+    from moca_jax.data import schema
+
+    return schema.load_traj(Path(data_root) / split / task / schema.TRAJ_FILE,
+                            test=True if schema.is_test_split(split) else None)
+
+
+def _subgoal_work(data_root: Path, split: str, episodes: list[tuple[str, int]]) -> list[WorkItem]:
+    from moca_jax.evaluation.rollout import subgoal_items
+
+    items, cache = [], {}
+    for task, r in episodes:
+        if task not in cache:
+            cache[task] = subgoal_items(load_traj(data_root, split, task))
+        items += [WorkItem(split, task, r, sg) for sg in cache[task]]
+    return items
+
+
+# ----------------------------------------------------------------------------------------------
+# workers: one agent and a set of envs per process
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(spec: dict) -> None:
+    """Build the agent(s) and envs once per process (spawned workers and the main process)."""
+    import importlib
+
+    cfg = from_dict(spec["cfg"])
+    module, _, name = spec["env_factory"].partition(":")
+    make_env = getattr(importlib.import_module(module), name)
+    _WORKER.clear()
+    _WORKER["spec"] = spec
+    _WORKER["cfg"] = cfg
+    _WORKER["envs"] = [make_env(frame_size=cfg.env.frame_size) for _ in range(cfg.eval.batch_episodes)]
+    _WORKER["agents"] = {}
+
+
+def _agent_for(subgoals: bool):
+    """The agent; the subgoal evaluation feeds back the executed action (eval_subgoals.py)."""
+    key = "subgoal" if subgoals else "task"
+    if key not in _WORKER["agents"]:
+        spec, cfg = _WORKER["spec"], _WORKER["cfg"]
+        _WORKER["agents"][key] = build_agent(spec["agent"], cfg, run_dir=spec["run_dir"],
+                                             which=spec["which"],
+                                             oe_feed=cfg.eval.subgoal_oe_feed if subgoals else None)
+    return _WORKER["agents"][key]
+
+
+def build_agent(kind: str, cfg: Config, *, run_dir: str | None = None, which: str = "best_seen",
+                oe_feed: str | None = None):
+    from moca_jax.agent.agents import ExpertAgent, RandomAgent
+
+    if kind == "expert":
+        return ExpertAgent()
+    if kind == "random":
+        return RandomAgent(seed=cfg.train.seed)
+    if kind == "model":
+        from moca_jax.agent.policy import build_model_agent
+
+        return build_model_agent(cfg, run_dir, which=which, oe_feed=oe_feed)
+    raise EvalError(f"unknown agent {kind!r}; expected one of {', '.join(AGENTS)}")
+
+
+def _run_items(items: Sequence[WorkItem]) -> list[dict]:
+    """Run one lockstep group (same split, same mode) in this process."""
+    from moca_jax.agent.agents import Episode
+    from moca_jax.evaluation.rollout import error_summary, run_group
+
+    spec, cfg = _WORKER["spec"], _WORKER["cfg"]
+    split = items[0].split
+    subgoals = items[0].subgoal_idx is not None
+    episodes, ok_items, records = [], [], []
+    for it in items:
+        try:
+            traj = load_traj(spec["data_root"], split, it.task)
+            episodes.append(Episode(traj=traj, repeat_idx=it.repeat_idx, task=it.task))
+            ok_items.append(it)
+        except Exception as exc:  # noqa: BLE001 - an unreadable trajectory is a recorded failure
+            err, tb = error_summary(exc)
+            records.append(_error_record(it, err, tb))
+    if episodes:
+        video = _video_recorder(spec, ok_items, episodes)
+        records += run_group(_WORKER["envs"], _agent_for(subgoals), episodes, split=split,
+                             max_steps=cfg.eval.max_steps, max_fails=cfg.eval.max_fails,
+                             subgoal_idxs=[it.subgoal_idx for it in ok_items] if subgoals else None,
+                             on_step=video.on_step if video else None)
+        if video:
+            video.finish()
+    return records
+
+
+def _error_record(it: WorkItem, err: str, tb: str) -> dict:
+    rec = {"task": it.task, "repeat_idx": it.repeat_idx, "split": it.split, "task_id": "",
+           "task_type": "", "steps": 0, "fails": 0, "no_instance": 0, "evasions": 0,
+           "end_reason": "error", "error": err, "traceback": tb, "success": False}
+    if it.subgoal_idx is not None:
+        rec.update(subgoal_idx=it.subgoal_idx, subgoal_type="", path_len=0, expert_path_len=0)
+    else:
+        # the trajectory could not be read: one unmet condition and no path weight
+        rec.update(goal_conditions_met=0, goal_conditions_total=1, path_len_weight=0, actions=[])
+    return rec
+
+
+def _video_recorder(spec: dict, items: Sequence[WorkItem], episodes):
+    wanted = {tuple(k) for k in spec.get("video_keys", [])}
+    rows = [i for i, it in enumerate(items) if it.subgoal_idx is None and (it.split,) + it.key in wanted]
+    if not rows:
+        return None
+    from moca_jax.evaluation.video import EpisodeVideo
+
+    return EpisodeVideo(Path(spec["out_dir"]) / "videos", items, episodes, rows)
+
+
+# ----------------------------------------------------------------------------------------------
+# the driver
+
+
+def _fingerprint(cfg: Config, agent: str, run_dir: str | None, which: str) -> dict:
+    ev = {k: v for k, v in to_dict(cfg.eval).items() if k not in _NEUTRAL_EVAL_KEYS}
+    return {"agent": agent, "run_dir": str(Path(run_dir).resolve()) if run_dir else None,
+            "which": which if agent == "model" else None, "eval": ev,
+            "frame_size": cfg.env.frame_size}
+
+
+def _check_meta(out_dir: Path, meta: dict, fresh: bool) -> None:
+    import json
+
+    path = out_dir / META_FILE
+    if path.exists() and not fresh:
+        try:
+            old = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            old = None
+        if old != meta:
+            raise EvalError(
+                f"{out_dir} holds results of another evaluation ({path} differs: "
+                f"{_diff(old, meta)}); pass --fresh to discard them or choose another --out")
+    if fresh:
+        for p in out_dir.glob("*.jsonl"):
+            p.unlink()
+    write_json_atomic(path, meta)
+
+
+def _diff(old, new) -> str:
+    if not isinstance(old, dict):
+        return "unreadable"
+    keys = []
+    for k in sorted(set(old) | set(new)):
+        if isinstance(old.get(k), dict) and isinstance(new.get(k), dict):
+            keys += [f"{k}.{kk}" for kk in sorted(set(old[k]) | set(new[k])) if old[k].get(kk) != new[k].get(kk)]
+        elif old.get(k) != new.get(k):
+            keys.append(k)
+    return ", ".join(keys) or "?"
+
+
+def _chunks(items: list[WorkItem], n: int) -> list[list[WorkItem]]:
+    return [items[i:i + n] for i in range(0, len(items), n)]
+
+
+def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: str = "model",
+             data_root: str | os.PathLike | None = None, splits: Iterable[str] = ("valid_seen", "valid_unseen"),
+             out_dir: str | os.PathLike | None = None, workers: int | None = None,
+             subgoals: bool = False, batch_episodes: int | None = None, which: str = "best_seen",
+             video: int = 0, fresh: bool = False, progress: bool = True,
+             env_factory: str = "moca_jax.env:Env", _stop_after_groups: int | None = None) -> dict:
+    """Evaluate an agent on splits; returns {split: {"all": metrics, "<task_type>": metrics,
+    ["subgoals": {subgoal_type: metrics}]}} (docs/contracts.md §7) and writes results.json.
+
+    `env_factory` ("module:callable", called with frame_size=...) makes each worker's envs; it is
+    a name, not an object, so that spawned workers can import it. `_stop_after_groups` stops
+    after that many groups (tests simulate a kill with it).
+    """
+    if agent not in AGENTS:
+        raise EvalError(f"unknown agent {agent!r}; expected one of {', '.join(AGENTS)}")
+    if agent == "model":
+        if run_dir is None:
+            raise EvalError("agent 'model' needs a run folder (--run RUN_DIR)")
+        if not Path(run_dir).is_dir():
+            raise EvalError(f"run folder {str(run_dir)!r} does not exist (expected a folder made by train.py)")
+    overrides = []
+    if workers is not None:
+        overrides.append(f"eval.workers={workers}")
+    if batch_episodes is not None:
+        overrides.append(f"eval.batch_episodes={batch_episodes}")
+    cfg = apply_overrides(cfg, overrides)
+    data_root = Path(data_root or cfg.data.root)
+    if not data_root.is_dir():
+        raise EvalError(f"data root {str(data_root)!r} does not exist (pass --data or set data.root)")
+    splits = list(splits)
+    if not splits:
+        raise EvalError("no split to evaluate (pass --split valid_seen ...)")
+    if out_dir is None:
+        out_dir = Path(run_dir) / "eval" if run_dir else data_root / "eval" / agent
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    meta = _fingerprint(cfg, agent, str(run_dir) if run_dir else None, which)
+    _check_meta(out_dir, meta, fresh)
+
+    # work: every (split, episode[, subgoal]) not yet in its log
+    logs: dict[tuple[str, bool], ResultsLog] = {}
+    pending: list[list[WorkItem]] = []
+    video_keys: list = []
+    for split in splits:
+        episodes = list_episodes(data_root, cfg.data.splits_file, split, cfg.eval.max_episodes)
+        for sub in [False, True] if subgoals else [False]:
+            log = logs[(split, sub)] = ResultsLog(out_dir / f"{split}{'.subgoals' if sub else ''}.jsonl")
+            done = log.load()
+            items = (_subgoal_work(data_root, split, episodes) if sub
+                     else [WorkItem(split, t, r) for t, r in episodes])
+            if not sub and len(video_keys) < video:
+                video_keys += [[split, it.task, it.repeat_idx] for it in items[:video - len(video_keys)]]
+            todo = [it for it in items if it.key not in done]
+            pending += _chunks(todo, cfg.eval.batch_episodes)
+    spec = {"cfg": to_dict(cfg), "agent": agent, "run_dir": str(run_dir) if run_dir else None,
+            "which": which, "data_root": str(data_root), "out_dir": str(out_dir),
+            "video_keys": video_keys, "env_factory": env_factory}
+
+    n_total = sum(len(g) for g in pending)
+    bar = tqdm(total=n_total, desc=f"evaluate {agent}", unit="ep", disable=not progress or n_total == 0)
+    t0 = time.time()
+    n_groups = 0
+
+    def write(group: list[WorkItem], records: list[dict]) -> None:
+        logs[(group[0].split, group[0].subgoal_idx is not None)].append(records)
+        bar.update(len(records))
+
+    limit = len(pending) if _stop_after_groups is None else min(_stop_after_groups, len(pending))
+    if cfg.eval.workers <= 1 or limit <= 1:
+        _init_worker(spec)
+        for group in pending[:limit]:
+            write(group, _run_items(group))
+            n_groups += 1
+    else:
+        ctx = mp.get_context("spawn")  # JAX is not fork-safe
+        with ctx.Pool(min(cfg.eval.workers, limit), initializer=_init_worker, initargs=(spec,)) as pool:
+            by_id = {id(g): g for g in pending[:limit]}
+            for gid, records in pool.imap_unordered(_run_tagged, [(id(g), g) for g in pending[:limit]]):
+                write(by_id[gid], records)
+                n_groups += 1
+    bar.close()
+    elapsed = time.time() - t0
+
+    results = collect(out_dir, splits, subgoals)
+    write_json_atomic(out_dir / RESULTS_FILE, {
+        "results": results, "meta": meta, "episodes_run_now": n_total if limit == len(pending) else None,
+        "seconds_now": elapsed, "complete": limit == len(pending),
+        "config": to_dict(cfg)})
+    return results
+
+
+def _run_tagged(arg):
+    gid, group = arg
+    return gid, _run_items(group)
+
+
+def collect(out_dir: str | os.PathLike, splits: Iterable[str], subgoals: bool = False) -> dict:
+    """Metrics from the JSON lines in `out_dir` (what `evaluate` returns)."""
+    out_dir = Path(out_dir)
+    results = {}
+    for split in splits:
+        # sorted by key: the sums (and so the floats) do not depend on the finishing order
+        records = load_records(out_dir, split)
+        results[split] = metrics.split_metrics(records)
+        if subgoals:
+            results[split]["subgoals"] = metrics.subgoal_metrics(load_records(out_dir, split, subgoals=True))
+    return results
+
+
+def load_records(out_dir: str | os.PathLike, split: str, subgoals: bool = False) -> list[dict]:
+    """The episode (or subgoal) records of a split, sorted by key."""
+    log = ResultsLog(Path(out_dir) / f"{split}{'.subgoals' if subgoals else ''}.jsonl")
+    return [r for _, r in sorted(log.load().items())]
+
+
+__all__ = ["evaluate", "collect", "build_agent", "apply_preset", "PRESETS", "EvalError", "AGENTS",
+           "task_key", "load_records"]

@@ -1,0 +1,79 @@
+"""Instance association (facts §3.3) and the model-mask path, on constructed detections."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from moca_jax.agent.ocl import IAState, mask_center, predicted_mask, select_instance
+
+
+@dataclass
+class Det:
+    class_id: int
+    mask: np.ndarray
+    score: float
+
+
+def box(r0, r1, c0, c1, size=20, value=1.0):
+    m = np.zeros((size, size), np.float32)
+    m[r0:r1, c0:c1] = value
+    return m
+
+
+def test_mask_center_is_mean_of_all_nonzero_pixels_soft_masks_included():
+    m = box(0, 2, 0, 2)
+    m[10, 10] = 0.01  # a faint soft pixel still counts (MOCA: nonzero of the soft mask)
+    np.testing.assert_allclose(mask_center(m), [(0 + 0 + 1 + 1 + 10) / 5, (0 + 1 + 0 + 1 + 10) / 5])
+
+
+def test_new_class_takes_highest_score_same_class_takes_nearest_centre():
+    a = Det(5, box(0, 4, 0, 4), 0.6)      # top-left, centre (1.5, 1.5)
+    b = Det(5, box(14, 18, 14, 18), 0.9)  # bottom-right, more confident
+    c = Det(7, box(8, 10, 8, 10), 0.3)
+    state = IAState()
+    assert state.prev_class == 0 and np.all(state.prev_center == 0)
+
+    chosen, state = select_instance([a, b, c], 5, state)
+    assert chosen is b  # a class different from the last one: the most confident
+    assert state.prev_class == 5
+    np.testing.assert_allclose(state.prev_center, [15.5, 15.5])
+
+    # same class again, now `a` is the most confident one but `b'` is nearest the last centre
+    a2 = Det(5, box(0, 4, 0, 4), 0.99)
+    b2 = Det(5, box(13, 17, 13, 17), 0.1)
+    chosen, state = select_instance([a2, b2], 5, state)
+    assert chosen is b2
+    np.testing.assert_allclose(state.prev_center, [14.5, 14.5])
+
+    # another class: highest score again, even though a nearer instance exists
+    near = Det(7, box(14, 18, 14, 18), 0.2)
+    far = Det(7, box(0, 3, 0, 3), 0.8)
+    chosen, state = select_instance([near, far], 7, state)
+    assert chosen is far and state.prev_class == 7
+
+
+def test_ia_off_always_takes_highest_score():
+    state = IAState(prev_class=5, prev_center=np.array([1.5, 1.5]))
+    near = Det(5, box(0, 4, 0, 4), 0.1)
+    best = Det(5, box(14, 18, 14, 18), 0.5)
+    chosen, new = select_instance([near, best], 5, state, ia=False)
+    assert chosen is best
+    chosen, _ = select_instance([near, best], 5, state, ia=True)
+    assert chosen is near
+
+
+def test_no_instance_of_class_leaves_state_unchanged():
+    state = IAState(prev_class=5, prev_center=np.array([3.0, 4.0]))
+    chosen, new = select_instance([Det(9, box(0, 2, 0, 2), 0.9)], 5, state)
+    assert chosen is None
+    assert new.prev_class == 5 and np.all(new.prev_center == [3.0, 4.0])
+
+
+def test_predicted_mask_thresholds_sigmoid_at_frame_size():
+    logits = np.array([[5.0, -5.0], [-5.0, 5.0]], np.float32)
+    m = predicted_mask(logits, (8, 8), threshold=0.5)
+    assert m.shape == (8, 8) and m.dtype == bool
+    assert m[0, 0] and m[7, 7] and not m[0, 7] and not m[7, 0]
+    assert not predicted_mask(logits, (2, 2), threshold=0.999).any()
+    assert predicted_mask(logits, (2, 2), threshold=0.5).sum() == 2
