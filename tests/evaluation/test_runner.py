@@ -1,0 +1,109 @@
+"""The runner: results per episode as JSON lines, a killed run resumes to identical results."""
+
+import json
+
+import pytest
+
+from moca_jax.config import Config
+from moca_jax.evaluation.runner import EvalError, evaluate, load_records
+from moca_jax.evaluation.store import ResultsLog, ResultsLogError
+
+from tests.evaluation.fakes import make_traj, write_dataset
+
+FAKE = "tests.evaluation.fakes:FakeEnv"
+PLAN = [("MoveAhead_25", 0), ("PickupObject", 1), ("RotateLeft_90", 2), ("PutObject", 3)]
+HIGH = ["GotoLocation", "PickupObject", "GotoLocation", "PutObject"]
+
+
+@pytest.fixture()
+def data(tmp_path):
+    trajs = {"valid_seen": [make_traj(f"s{i}", PLAN, high=HIGH) for i in range(3)]
+             + [make_traj("boom", PLAN, high=HIGH, raise_at_step=2)],
+             "valid_unseen": [make_traj(f"u{i}", PLAN, high=HIGH, task_type="pick_cool_then_place_in_recep")
+                              for i in range(2)]}
+    return write_dataset(tmp_path / "data", trajs)
+
+
+def cfg(**eval_kw):
+    c = Config()
+    c.env.frame_size = 16
+    c.eval.max_steps = 12
+    for k, v in eval_kw.items():
+        setattr(c.eval, k, v)
+    return c
+
+
+SPLITS = ["valid_seen", "valid_unseen"]
+
+
+def run(data, out, agent="random", **kw):
+    return evaluate(cfg(), agent=agent, data_root=data, splits=SPLITS, out_dir=out, progress=False,
+                    env_factory=FAKE, **kw)
+
+
+def test_expert_baseline_counts_the_raising_episode(data, tmp_path):
+    res = run(data, tmp_path / "out", agent="expert", batch_episodes=3)
+    seen = res["valid_seen"]["all"]
+    assert seen["episodes"] == 8 and seen["errors"] == 2  # 4 trajectories x 2 annotations
+    assert seen["success_rate"] == pytest.approx(6 / 8)
+    assert res["valid_unseen"]["all"]["success_rate"] == 1.0
+    assert res["valid_unseen"]["pick_cool_then_place_in_recep"]["episodes"] == 4
+    saved = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert saved["results"] == json.loads(json.dumps(res)) and saved["complete"]
+    lines = (tmp_path / "out" / "valid_seen.jsonl").read_text().splitlines()
+    assert len(lines) == 8
+    bad = [json.loads(l) for l in lines if json.loads(l)["error"]]
+    assert {b["task_id"] for b in bad} == {"boom"} and "RuntimeError" in bad[0]["traceback"]
+
+
+def test_killed_and_resumed_equals_uninterrupted(data, tmp_path):
+    full = run(data, tmp_path / "full", batch_episodes=2, subgoals=True)
+    # a kill after two groups, then a kill mid-line: the file holds k lines and half of one more
+    out = tmp_path / "killed"
+    run(data, out, batch_episodes=2, subgoals=True, _stop_after_groups=2)
+    path = out / "valid_seen.jsonl"
+    lines = path.read_text().splitlines(keepends=True)
+    assert len(lines) == 4
+    path.write_text("".join(lines[:3]) + lines[3][: len(lines[3]) // 2])
+    resumed = run(data, out, batch_episodes=2, subgoals=True)
+    assert resumed == full
+    for split in SPLITS:
+        a, b = load_records(tmp_path / "full", split), load_records(out, split)
+        assert a == b  # record by record: nothing lost, duplicated or changed
+        assert len(b) == len((out / f"{split}.jsonl").read_text().splitlines())
+        assert load_records(tmp_path / "full", split, subgoals=True) == load_records(out, split, subgoals=True)
+    # a finished evaluation run again does nothing and gives the same numbers
+    assert run(data, out, batch_episodes=2, subgoals=True) == full
+
+
+def test_parallel_workers_equal_serial(data, tmp_path):
+    serial = run(data, tmp_path / "a", batch_episodes=2)
+    parallel = run(data, tmp_path / "b", batch_episodes=2, workers=2)
+    assert parallel == serial
+    assert load_records(tmp_path / "a", "valid_seen") == load_records(tmp_path / "b", "valid_seen")
+
+
+def test_resume_with_other_settings_is_an_error(data, tmp_path):
+    run(data, tmp_path / "o", agent="expert")
+    with pytest.raises(EvalError, match="agent"):
+        run(data, tmp_path / "o", agent="random")
+    res = run(data, tmp_path / "o", agent="random", fresh=True)
+    assert res["valid_seen"]["all"]["episodes"] == 8
+
+
+def test_corrupt_line_in_the_middle_is_a_clear_error(tmp_path):
+    path = tmp_path / "x.jsonl"
+    path.write_text('{"task": "a", "repeat_idx": 0}\nnot json\n{"task": "b", "repeat_idx": 0}\n')
+    with pytest.raises(ResultsLogError, match="line 2"):
+        ResultsLog(path).load()
+    path.write_text('{"task": "a", "repeat_idx": 0}\n{"task": "a", "repeat_idx": 0}\n')
+    with pytest.raises(ResultsLogError, match="repeats"):
+        ResultsLog(path).load()
+
+
+def test_bad_requests(data, tmp_path):
+    with pytest.raises(EvalError, match="run folder"):
+        evaluate(cfg(), agent="model", run_dir=tmp_path / "nope", data_root=data, splits=SPLITS)
+    with pytest.raises(EvalError, match="valid_unknown"):
+        evaluate(cfg(), agent="expert", data_root=data, splits=["valid_unknown"],
+                 out_dir=tmp_path / "o", env_factory=FAKE, progress=False)
