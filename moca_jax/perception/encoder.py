@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from moca_jax.perception.convert import load_encoder_variables
-from moca_jax.perception.resnet import ResNet18, feature_channels, normalize, output_grid
+from moca_jax.perception.resnet import ResNet18, feature_channels, init_variables, normalize, output_grid
 
 
 def resize_frames(frames_NHW3: np.ndarray, size: int) -> np.ndarray:
@@ -87,8 +87,7 @@ def load_encoder(perception_cfg, *, path: str | os.PathLike | None = None, batch
 
 def random_encoder(image_size: int, width: int = 64, seed: int = 0, batch_size: int = 32) -> FrozenEncoder:
     """An encoder with torchvision-style random initial weights (tests, benchmarks)."""
-    model = ResNet18(width=width)
-    variables = jax.jit(model.init)(jax.random.PRNGKey(seed), jnp.zeros((1, 32, 32, 3)))
+    variables = init_variables(width, seed)
     return FrozenEncoder(variables, width=width, image_size=image_size, batch_size=batch_size,
                          meta={"source": f"random:{seed}", "width": width})
 

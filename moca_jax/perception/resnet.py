@@ -90,5 +90,27 @@ def feature_channels(width: int) -> int:
     return 8 * width
 
 
+def init_variables(width: int = 64, seed: int = 0) -> dict:
+    """torchvision's initial weights (kaiming-normal fan_out convs, BN 1/0), drawn with NumPy.
+
+    Much faster than tracing `ResNet18.init` on a CPU, and the same for every JAX version.
+    """
+    import jax
+
+    shapes = jax.eval_shape(lambda: ResNet18(width=width).init(jax.random.PRNGKey(0), jnp.zeros((1, 32, 32, 3))))
+    rng = np.random.default_rng(seed)
+
+    def fill(path, leaf):
+        name = path[-1].key
+        if name == "kernel":  # (kh, kw, in, out)
+            kh, kw, _, out = leaf.shape
+            return (rng.standard_normal(leaf.shape) * np.sqrt(2.0 / (kh * kw * out))).astype(np.float32)
+        if name in ("scale", "var"):
+            return np.ones(leaf.shape, np.float32)
+        return np.zeros(leaf.shape, np.float32)  # bias, mean
+
+    return jax.tree_util.tree_map_with_path(fill, shapes)
+
+
 __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "ResNet18", "BasicBlock", "normalize", "output_grid",
-           "feature_channels", "STAGES", "BLOCKS_PER_STAGE"]
+           "feature_channels", "init_variables", "STAGES", "BLOCKS_PER_STAGE"]

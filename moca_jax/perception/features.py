@@ -1,0 +1,140 @@
+"""Feature extraction: every frame of every trajectory through the frozen encoder, per DA variant.
+
+For each trajectory of the requested splits, the T+1 frames are replayed by the simulator,
+resized to `perception.image_size`, augmented per variant (training split: the variants of
+`data.feature_variants` when `data.da`; every other split: 'orig' only, as MOCA) and encoded;
+each variant is one `FeatureStore` file. A file is cached under a key of the encoder weights,
+input size, dtype and augmentation seed, so that:
+
+- a rerun skips what is done (resumable after a crash: a half-written file is only ever a
+  temporary, removed on the next run);
+- features made with other weights are rebuilt, never trusted.
+
+Frames of the next trajectory are replayed and augmented in a background thread while the
+encoder runs on the current one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from moca_jax.data import schema
+from moca_jax.data.augment import augment_frames
+from moca_jax.data.features import FeatureStore
+from moca_jax.perception.encoder import FrozenEncoder, load_encoder, resize_frames
+from moca_jax.perception.frames import replay
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
+
+
+def feature_key(encoder: FrozenEncoder, perception_cfg) -> str:
+    """What a feature file depends on: the weights, the input size, the dtype, the DA seed."""
+    path = encoder.meta.get("path")
+    weights = file_digest(path) if path and Path(path).is_file() else encoder.meta.get("source", "?")
+    text = json.dumps({"weights": weights, "image_size": encoder.image_size, "width": encoder.width,
+                       "dtype": perception_cfg.feature_dtype, "augment_seed": perception_cfg.augment_seed},
+                      sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def split_variants(cfg, split: str) -> tuple[str, ...]:
+    """The DA variants a split gets: training all of `data.feature_variants`, others 'orig'."""
+    if split == cfg.data.train_split and cfg.data.da:
+        return tuple(cfg.data.feature_variants)
+    return ("orig",)
+
+
+def _frames_array(frames: list, where: str, expected: int) -> np.ndarray:
+    rgb = np.stack([np.asarray(getattr(f, "rgb", f), np.uint8) for f in frames]) if frames else None
+    if rgb is None or len(rgb) != expected:
+        got = 0 if rgb is None else len(rgb)
+        raise RuntimeError(f"{where}: the replay gave {got} frames, expected {expected} (len(low_actions) + 1)")
+    return rgb
+
+
+def _no_frames(traj: dict, frame_size: int):
+    raise RuntimeError(f"trajectory {traj.get('task_id')!r}: an ALFRED data root has no frames to re-render; "
+                       "convert ALFRED's feat_conv.pt into features/orig.npy with "
+                       "`python -m moca_jax.perception convert-feat PATH.pt OUT.npy`")
+
+
+def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequence[str] | None = None,
+                     progress: bool = True, *, encoder: FrozenEncoder | None = None,
+                     frame_source: Callable[[dict, int], list] | None = None) -> dict:
+    """Extract (or complete) the features of `splits` under `root`; returns a summary dict.
+
+    `encoder` defaults to the config's (`ensure_encoder(cfg)` makes the default weights when
+    missing); `frame_source(traj, frame_size) -> frames` to the simulator's replay.
+    """
+    root = Path(root or cfg.data.root)
+    splits = list(splits or (cfg.data.train_split, *cfg.data.valid_splits))
+    if encoder is None:
+        from moca_jax.perception.pretrain import ensure_encoder
+
+        encoder = load_encoder(cfg.perception, path=ensure_encoder(cfg))
+    if frame_source is None and cfg.data.source == "alfred":
+        frame_source = _no_frames
+    source = frame_source or replay
+    pcfg = cfg.perception
+    key = feature_key(encoder, pcfg)
+    split_file = schema.resolve_splits_file(root, cfg.data.splits_file or None)
+
+    # What is missing, and how many frames it takes (known from the JSON: len(low_actions) + 1).
+    jobs = []
+    total_frames = done_files = 0
+    for split in splits:
+        for ref in schema.iter_split(root, split_file, split):
+            store = FeatureStore(ref.dir)
+            variants = split_variants(cfg, split)
+            todo = [v for v in variants if not store.has(v, key)]
+            done_files += len(variants) - len(todo)
+            if not todo:
+                continue
+            traj = ref.load()
+            n = len(traj["plan"]["low_actions"]) + 1
+            jobs.append((ref, traj, todo, n))
+            total_frames += n * len(todo)
+
+    def prepare(job):
+        ref, traj, todo, n = job
+        frames = resize_frames(_frames_array(source(traj, cfg.env.frame_size), str(ref.path), n), pcfg.image_size)
+        return {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
+
+    written = 0
+    t0 = time.perf_counter()
+    bar = tqdm(total=total_frames, unit="frame", desc="features", disable=not progress, smoothing=0.1)
+    with ThreadPoolExecutor(1) as pool:
+        pending = pool.submit(prepare, jobs[0]) if jobs else None
+        for i, (ref, traj, todo, n) in enumerate(jobs):
+            variants = pending.result()
+            pending = pool.submit(prepare, jobs[i + 1]) if i + 1 < len(jobs) else None
+            store = FeatureStore(ref.dir)
+            store.clean()
+            for v in todo:
+                store.write(v, encoder.encode(variants[v]), dtype=pcfg.feature_dtype, key=key)
+                written += 1
+                bar.update(n)
+            bar.set_postfix(fps=f"{bar.n / max(time.perf_counter() - t0, 1e-9):.1f}")
+    bar.close()
+    seconds = time.perf_counter() - t0
+    return {"root": str(root), "splits": splits, "key": key, "files_written": written, "files_cached": done_files,
+            "frames": total_frames, "seconds": seconds,
+            "frames_per_s": total_frames / seconds if total_frames and seconds > 0 else 0.0}
+
+
+__all__ = ["extract_features", "feature_key", "split_variants", "file_digest"]

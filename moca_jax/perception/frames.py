@@ -1,0 +1,150 @@
+"""Frames with ground-truth instances for perception: from the simulator, or synthetic for tests.
+
+A frame here is what the simulator's `Observation` holds: `rgb` (H, W, 3) uint8, `instances`
+(H, W) int32 (0 = no interactable object), `objects` {instance_id: (object_id, class_name)}.
+The encoder pretraining and the segmenter learn from frames of the TRAINING split only (its
+scenes are the seen ones); their reported quality is measured on `valid_unseen` frames.
+"""
+
+from __future__ import annotations
+
+import os
+import zlib
+from dataclasses import dataclass
+from typing import Callable, Iterator
+
+import cv2
+import numpy as np
+
+from moca_jax.alfred_spec import class_id
+
+
+@dataclass
+class Frame:
+    rgb: np.ndarray  # (H, W, 3) uint8
+    instances: np.ndarray  # (H, W) int32
+    objects: dict  # {instance_id: (object_id, class_name)}
+
+
+def as_frame(obs) -> Frame:
+    """An env Observation (or a Frame) as a Frame."""
+    return Frame(np.asarray(obs.rgb, np.uint8), np.asarray(obs.instances, np.int32), dict(obs.objects))
+
+
+def class_map(instances: np.ndarray, objects: dict) -> np.ndarray:
+    """(H, W) int32 MOCA class ids (0 = background) of an instance frame."""
+    lut = np.zeros(int(instances.max(initial=0)) + 1, np.int32)
+    for iid, (_, cls) in objects.items():
+        if 0 < int(iid) < len(lut):
+            lut[int(iid)] = class_id(cls)
+    return lut[instances]
+
+
+def boundary_map(instances: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels of an instance that touch a different instance id (incl. 0)."""
+    inst = instances
+    edge = np.zeros(inst.shape, bool)
+    edge[:-1] |= inst[:-1] != inst[1:]
+    edge[1:] |= inst[1:] != inst[:-1]
+    edge[:, :-1] |= inst[:, :-1] != inst[:, 1:]
+    edge[:, 1:] |= inst[:, 1:] != inst[:, :-1]
+    return edge & (inst > 0)
+
+
+def resize_labels(labels: np.ndarray, size: int) -> np.ndarray:
+    """Nearest-neighbour resize of an integer label map to (size, size)."""
+    if labels.shape == (size, size):
+        return labels
+    return cv2.resize(labels.astype(np.int32), (size, size), interpolation=cv2.INTER_NEAREST)
+
+
+# ----------------------------------------------------------------------------------------------
+# the simulator's frames
+
+
+def replay(traj: dict, frame_size: int) -> list[Frame]:
+    """The T+1 frames of a generated trajectory (the simulator re-renders them)."""
+    try:
+        from moca_jax.env import iter_trajectory_frames
+    except ImportError as e:
+        raise RuntimeError(f"the simulator (moca_jax.env.iter_trajectory_frames) is not available: {e}") from None
+    return [as_frame(o) for o in iter_trajectory_frames(traj, frame_size)]
+
+
+def trajectory_rng(seed: int, name: str) -> np.random.Generator:
+    return np.random.default_rng([seed & 0xFFFFFFFF, zlib.crc32(name.encode())])
+
+
+def sample_frames(root: str | os.PathLike, split: str, *, max_frames: int, stride: int, frame_size: int,
+                  splits_file: str = "", seed: int = 0,
+                  frame_source: Callable[[dict, int], list] | None = None) -> Iterator[Frame]:
+    """Every `stride`-th frame of the split's trajectories (shuffled order, at most `max_frames`)."""
+    from moca_jax.data import schema
+
+    source = frame_source or replay
+    refs = list(schema.iter_split(root, schema.resolve_splits_file(root, splits_file or None), split))
+    if not refs:
+        raise ValueError(f"{root}: split {split!r} has no trajectories to learn perception from")
+    order = np.random.default_rng(seed).permutation(len(refs))
+    n = 0
+    for i in order:
+        ref = refs[int(i)]
+        frames = source(ref.load(), frame_size)
+        offset = int(trajectory_rng(seed, ref.task).integers(stride))
+        for f in frames[offset::stride]:
+            yield as_frame(f)
+            n += 1
+            if n >= max_frames:
+                return
+
+
+# ----------------------------------------------------------------------------------------------
+# synthetic frames (tests; development without the simulator)
+
+# Classes that synthetic frames draw (an arbitrary but fixed handful, each with its own colour).
+SYNTH_CLASSES = ("Apple", "Mug", "Fridge", "Cabinet", "Microwave", "Knife", "Bowl", "SinkBasin")
+
+
+def _class_colour(name: str) -> np.ndarray:
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
+    return rng.integers(40, 230, 3)
+
+
+def synthetic_frame(rng: np.random.Generator, size: int = 64, n_objects: int = 4,
+                    classes: tuple[str, ...] = SYNTH_CLASSES) -> Frame:
+    """A floor/wall background and `n_objects` rectangles/ellipses with class-specific colours."""
+    h = w = size
+    rgb = np.empty((h, w, 3), np.uint8)
+    horizon = int(rng.integers(h // 3, 2 * h // 3))
+    rgb[:horizon] = rng.integers(150, 200, 3)  # wall
+    rgb[horizon:] = rng.integers(60, 110, 3)  # floor
+    instances = np.zeros((h, w), np.int32)
+    objects = {}
+    for k in range(1, n_objects + 1):
+        name = classes[int(rng.integers(len(classes)))]
+        ch, cw = (int(v) for v in rng.integers(size // 8, size // 3, 2))
+        y, x = int(rng.integers(0, h - ch)), int(rng.integers(0, w - cw))
+        region = np.zeros((h, w), np.uint8)
+        if rng.random() < 0.5:
+            region[y:y + ch, x:x + cw] = 1
+        else:
+            cv2.ellipse(region, (x + cw // 2, y + ch // 2), (cw // 2, ch // 2), 0, 0, 360, 1, -1)
+        m = region.astype(bool)
+        if m.sum() < 4:
+            continue
+        rgb[m] = np.clip(_class_colour(name) + rng.integers(-15, 16, 3), 0, 255)
+        instances[m] = k
+        objects[k] = (f"{name}|{k}|0|0", name)
+    objects = {k: v for k, v in objects.items() if (instances == k).any()}  # fully occluded ones go
+    noise = rng.integers(-6, 7, rgb.shape)
+    rgb = np.clip(rgb.astype(np.int32) + noise, 0, 255).astype(np.uint8)
+    return Frame(rgb, instances, objects)
+
+
+def synthetic_frames(n: int, size: int = 64, seed: int = 0, **kw) -> list[Frame]:
+    rng = np.random.default_rng(seed)
+    return [synthetic_frame(rng, size, **kw) for _ in range(n)]
+
+
+__all__ = ["Frame", "as_frame", "class_map", "boundary_map", "resize_labels", "replay", "sample_frames",
+           "synthetic_frame", "synthetic_frames", "SYNTH_CLASSES"]

@@ -1,0 +1,60 @@
+"""Feature extraction: variants per split, deterministic, resumable, stale caches rebuilt."""
+
+import numpy as np
+
+from moca_jax.data import schema
+from moca_jax.data.features import FeatureStore
+from moca_jax.perception.encoder import random_encoder
+from moca_jax.perception.features import extract_features
+
+from .conftest import make_root, synthetic_source
+
+
+def _all(root):
+    out = {}
+    for split in schema.load_splits(root / "splits.json"):
+        for ref in schema.iter_split(root, root / "splits.json", split):
+            store = FeatureStore(ref.dir)
+            for v in store.variants():
+                out[(split, ref.task, v)] = np.array(store.read(v))
+    return out
+
+
+def test_extract_deterministic_and_resumes(tmp_path, tiny_cfg):
+    enc = random_encoder(32, width=4, batch_size=8)
+    roots = [make_root(tmp_path / f"r{i}", {"train": 3, "valid_seen": 1, "valid_unseen": 1}) for i in range(2)]
+    stats = [extract_features(tiny_cfg, r, progress=False, encoder=enc, frame_source=synthetic_source) for r in roots]
+    assert stats[0]["files_written"] == 3 * 3 + 1 + 1  # train: orig + 2 DA variants; valid: orig only
+    a, b = _all(roots[0]), _all(roots[1])
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    k_orig = next(k for k in a if k[0] == "train" and k[2] == "orig")
+    k_cs = (k_orig[0], k_orig[1], "colorswap1")
+    ref = next(schema.iter_split(roots[0], roots[0] / "splits.json", "train"))
+    n = len(ref.load()["plan"]["low_actions"]) + 1
+    assert a[k_orig].shape[0] in range(4, 8) and a[k_orig].shape[1:] == (1, 1, 32)
+    assert not np.array_equal(a[k_orig], a[k_cs])  # the variant is really augmented
+    assert all(v.dtype == np.float32 for v in a.values())
+
+    # A crash: one variant missing, a half-written temp file left behind. The rerun redoes only that.
+    store = FeatureStore(ref.dir)
+    assert store.read("orig").shape[0] == n
+    store.path("autoaug1").unlink()
+    (store.dir / "autoaug1.tmp.npy").write_bytes(b"partial")
+    again = extract_features(tiny_cfg, roots[0], progress=False, encoder=enc, frame_source=synthetic_source)
+    assert again["files_written"] == 1 and again["files_cached"] == 10
+    assert not list(store.dir.glob("*.tmp*"))
+    c = _all(roots[0])
+    assert c.keys() == a.keys() and all(np.array_equal(a[k], c[k]) for k in a)
+
+    # Nothing left to do; other weights make every file stale.
+    assert extract_features(tiny_cfg, roots[0], progress=False, encoder=enc, frame_source=synthetic_source)["files_written"] == 0
+    other = random_encoder(32, width=4, seed=1, batch_size=8)
+    assert extract_features(tiny_cfg, roots[0], progress=False, encoder=other, frame_source=synthetic_source)["files_written"] == 11
+
+
+def test_da_off_extracts_orig_only(tmp_path, tiny_cfg):
+    root = make_root(tmp_path / "r", {"train": 1, "valid_unseen": 1})
+    cfg = tiny_cfg.replace("data.da=false", "data.valid_splits=valid_unseen")
+    extract_features(cfg, root, progress=False, encoder=random_encoder(32, width=4, batch_size=8),
+                     frame_source=synthetic_source)
+    assert {k[2] for k in _all(root)} == {"orig"}
