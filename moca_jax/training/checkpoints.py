@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import jax
 import orbax.checkpoint as ocp
 
 from moca_jax.config import Config, read_config_json
@@ -27,7 +28,9 @@ class CheckpointError(RuntimeError):
 def _manager(directory: Path, create: bool) -> ocp.CheckpointManager:
     options = ocp.CheckpointManagerOptions(max_to_keep=1, create=create,
                                            enable_async_checkpointing=False)
-    return ocp.CheckpointManager(directory.resolve(), options=options)
+    handlers = {"state": ocp.StandardCheckpointHandler(), "params": ocp.StandardCheckpointHandler(),
+                "meta": ocp.JsonCheckpointHandler()}
+    return ocp.CheckpointManager(directory.resolve(), options=options, item_handlers=handlers)
 
 
 class RunCheckpoints:
@@ -58,9 +61,12 @@ class RunCheckpoints:
         """Write `item` (the train state for `latest`, the params for the best slots) and meta."""
         name = "state" if slot == "latest" else "params"
         mgr = self._mgr(slot)
+        if mgr.latest_step() == step:
+            # Training is deterministic: the same step is the same state (a Ctrl-C right after
+            # a periodic save, or a resumed run passing a step it had saved before the kill).
+            return
         args = ocp.args.Composite(**{name: ocp.args.StandardSave(item),
                                      "meta": ocp.args.JsonSave(meta)})
-        # force: a resumed run may write a step equal to one already stored.
         mgr.save(step, args=args, force=True)
         mgr.wait_until_finished()
 
@@ -77,6 +83,11 @@ class RunCheckpoints:
         if step is None:
             raise CheckpointError(f"{str(self.root / slot)!r} holds no checkpoint")
         name = "state" if slot == "latest" else "params"
+        if target is None:  # whatever mesh wrote it, restore onto this process's first device
+            tree = self._mgr(slot).item_metadata(step)[name]
+            tree = getattr(tree, "tree", tree)
+            one = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+            target = jax.tree.map(lambda m: jax.ShapeDtypeStruct(m.shape, m.dtype, sharding=one), tree)
         args = ocp.args.Composite(**{name: ocp.args.StandardRestore(target),
                                      "meta": ocp.args.JsonRestore()})
         out = self._mgr(slot).restore(step, args=args)
@@ -110,7 +121,7 @@ def load_for_inference(run_dir: str | Path, which: str = "best_seen") -> tuple[C
     finally:
         ckpts.close()
     params = item["params"] if which == "latest" else item
-    return cfg, vocab, params
+    return cfg, vocab, jax.device_get(params)
 
 
 def read_metrics(run_dir: str | Path) -> list[dict]:

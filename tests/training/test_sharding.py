@@ -1,0 +1,70 @@
+"""Data parallel: a run on 4 forced CPU devices equals the same run on 1 device."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from moca_jax.training import loop
+from moca_jax.training.checkpoints import RunCheckpoints, read_metrics
+
+from .helpers import flat_params, run_script, synthetic_prepared, tiny_config
+
+FOUR_DEVICES = """
+import json, sys
+from pathlib import Path
+import jax, numpy as np
+from tests.training.helpers import tiny_config, synthetic_prepared
+from moca_jax.training import loop, sharding
+
+assert jax.device_count() == 4, jax.devices()
+tmp = Path(sys.argv[1])
+mesh = sharding.make_mesh()
+prepared = synthetic_prepared(tmp)
+batch = sharding.shard_batch(prepared.example_batch(4), mesh)
+shards = {k: v.sharding.shard_shape(v.shape)[0] for k, v in batch.items()}
+
+try:  # 6 rows do not split over 4 devices: one clear error before anything is built
+    loop.train(tiny_config(tmp, "train.batch_size=6"), tmp / "bad", progress=False, prepared=prepared)
+    bad = "no error"
+except ValueError as e:
+    bad = str(e)
+loop.train(tiny_config(tmp), tmp / "run", progress=False, prepared=prepared)
+print(json.dumps({"shards": shards, "bad": bad}))
+"""
+
+
+def _params(run):
+    ckpts = RunCheckpoints(run, create=False)
+    try:
+        return flat_params(ckpts.restore("latest")[0]["params"])
+    finally:
+        ckpts.close()
+
+
+def test_four_cpu_devices_equal_one(tmp_path):
+    four = tmp_path / "four"
+    four.mkdir()
+    out = run_script(FOUR_DEVICES.replace("sys.argv[1]", repr(str(four))),
+                     {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
+    info = json.loads(out.strip().splitlines()[-1])
+    assert set(info["shards"].values()) == {1}  # every array split 4 ways along the batch
+    assert "does not divide over the 4 devices" in info["bad"] and "train.batch_size" in info["bad"]
+
+    one = tmp_path / "one"
+    one.mkdir()
+    loop.train(tiny_config(one), one / "run", progress=False, prepared=synthetic_prepared(one))
+
+    p1, p4 = _params(one / "run"), _params(four / "run")
+    assert p1.keys() == p4.keys()
+    for k in p1:
+        np.testing.assert_allclose(p4[k], p1[k], rtol=2e-4, atol=2e-5, err_msg=k)
+    m1, m4 = read_metrics(one / "run"), read_metrics(four / "run")
+    assert [r["step"] for r in m1] == [r["step"] for r in m4]
+    for a, b in zip(m1, m4):
+        if a["kind"] == "train":
+            np.testing.assert_allclose(b["loss"], a["loss"], rtol=1e-4)
+        else:
+            for split in ("valid_seen", "valid_unseen"):
+                np.testing.assert_allclose(b[split]["loss"], a[split]["loss"], rtol=1e-4)
