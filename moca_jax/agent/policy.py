@@ -1,0 +1,151 @@
+"""The model side of the agent: language encoded once per group, one jitted batched step per tick.
+
+`ModelPolicy.begin(episodes)` numericalises each episode's annotation with the run's vocabulary
+(the data package's pp rules), pads the group's language to a common length and runs
+`MOCA.encode` once. `ModelPolicy.step(frames, prev_actions, active)` runs the frozen encoder on
+the N frames and `MOCA.decode_step` as one jitted call with an explicit carry; rows that are
+not active keep their carry (finished episodes are masked out, so a row's result does not
+depend on its neighbours' lengths of episode).
+
+Padding: language is padded like training pads it (to the next `data.lang_buckets` entry, or to
+the group's longest when there are no buckets). With `model.mask_padding=False` (MOCA's
+unmasked softmax) padding changes the attention slightly, so with no buckets,
+`eval.batch_episodes=1` is MOCA's exact, unpadded evaluation; with buckets, every group size
+gives the same result per episode.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from moca_jax.agent.agents import Episode, ModelAgent, PolicyOutput
+
+
+def language_batch(records: Sequence[dict], lang_buckets: Sequence[int] = ()) -> dict[str, np.ndarray]:
+    """The language keys of a batch (docs/contracts.md §3) from pp records, as the Collator
+    lays them out: goal + <<goal>>, the sentences concatenated + <<stop>>, and both joined."""
+    from moca_jax.data.batching import bucket_length
+
+    goals = [list(r["num"]["lang_goal"]) for r in records]
+    instrs = [[w for sent in r["num"]["lang_instr"] for w in sent] for r in records]
+    both = [g + i for g, i in zip(goals, instrs)]
+    out = {}
+    for name, seqs in (("goal", goals), ("instr", instrs), ("goal_instr", both)):
+        L = bucket_length(max(len(s) for s in seqs), lang_buckets)
+        arr = np.zeros((len(seqs), L), np.int32)
+        for i, s in enumerate(seqs):
+            arr[i, :len(s)] = s
+        out[name] = arr
+        out[f"{name}_len"] = np.array([len(s) for s in seqs], np.int32)
+    return out
+
+
+def _select_rows(active, new, old):
+    """new where active else old, for every leaf of a carry (leading axis = rows)."""
+    def pick(n, o):
+        mask = active.reshape((-1,) + (1,) * (n.ndim - 1))
+        return jnp.where(mask, n, o)
+    return jax.tree_util.tree_map(pick, new, old)
+
+
+class ModelPolicy:
+    """A trained MOCA as the agent's `Policy` (moca_jax.agent.agents)."""
+
+    def __init__(self, cfg, vocab, params, encoder, *, rows: int):
+        from moca_jax.models import MOCA, build_model
+
+        self.cfg = cfg
+        self.vocab = vocab
+        self.encoder = encoder
+        self.rows = rows  # fixed batch: a short last group is padded, so one compile serves all
+        self.model = build_model(cfg.model, len(vocab), train=False)
+        self.variables = {"params": jax.tree_util.tree_map(jnp.asarray, params)}
+        model = self.model
+
+        def encode(variables, batch):
+            return model.apply(variables, batch, method=MOCA.encode)
+
+        def step(variables, enc, carry, feats, prev, active):
+            new_carry, out = model.apply(variables, enc, carry, feats, prev, method=MOCA.decode_step)
+            return _select_rows(active, new_carry, carry), out
+
+        self._encode = jax.jit(encode)
+        self._step = jax.jit(step)
+
+    def _records(self, episodes: Sequence[Episode]) -> list[dict]:
+        """pp records of the episodes' annotations (language only: the agent needs no plan)."""
+        from moca_jax.data.preprocess import numericalize
+
+        return [numericalize(e.traj, e.repeat_idx, self.vocab, source=e.task or e.traj.get("task_id", ""),
+                             test=True) for e in episodes]
+
+    def begin(self, episodes: Sequence[Episode]) -> None:
+        if len(episodes) > self.rows:
+            raise ValueError(f"{len(episodes)} episodes for a policy of {self.rows} rows")
+        records = self._records(episodes)
+        records += [records[-1]] * (self.rows - len(records))  # filler rows, never active
+        self.n = len(episodes)
+        batch = language_batch(records, self.cfg.data.lang_buckets)
+        self.enc = self._encode(self.variables, batch)
+        self.carry = self.enc["carry"]
+
+    def step(self, frames_NHW3: np.ndarray, prev_actions_N: np.ndarray, active_N: np.ndarray) -> PolicyOutput:
+        n = len(frames_NHW3)
+        pad = self.rows - n
+        frames = np.concatenate([frames_NHW3, np.repeat(frames_NHW3[-1:], pad, 0)]) if pad else frames_NHW3
+        prev = np.concatenate([prev_actions_N, np.full(pad, -1, np.int32)]) if pad else prev_actions_N
+        active = np.concatenate([active_N, np.zeros(pad, bool)]) if pad else active_N
+        feats = self.encoder.encode(np.asarray(frames, np.uint8))
+        self.carry, out = self._step(self.variables, self.enc, self.carry, feats,
+                                     np.asarray(prev, np.int32), np.asarray(active, bool))
+        out = jax.device_get(out)
+        return PolicyOutput(
+            action_logits=np.asarray(out["action_logits"])[:n],
+            class_logits=np.asarray(out["class_logits"])[:n] if "class_logits" in out else None,
+            mask_logits=np.asarray(out["mask_logits"])[:n] if "mask_logits" in out else None,
+            features=feats[:n])
+
+
+def encoder_for(run_cfg, rows: int):
+    """The frozen encoder the run's features were made with, batched at `rows` frames."""
+    from moca_jax.perception.encoder import load_encoder
+
+    path = run_cfg.perception.encoder_weights
+    if not path:
+        from moca_jax.perception.pretrain import ensure_encoder
+
+        path = ensure_encoder(run_cfg)
+    return load_encoder(run_cfg.perception, path=path, batch_size=rows)
+
+
+def make_mask_generator(eval_cfg, run_cfg):
+    """The OCL mask generator named by `eval.mask_generator` (perception package)."""
+    from moca_jax.perception import masks
+
+    kind = eval_cfg.mask_generator
+    if kind == "oracle":
+        return masks.OracleMasks()
+    if kind == "precomputed":
+        if not eval_cfg.precomputed_dir:
+            raise ValueError("eval.mask_generator='precomputed' needs eval.precomputed_dir")
+        return masks.PrecomputedMasks(eval_cfg.precomputed_dir)
+    return masks.load_learned_masks(run_cfg)
+
+
+def build_model_agent(cfg, run_dir: str | Path, *, which: str = "best_seen", oe_feed: str | None = None,
+                      encoder=None, mask_generator=None) -> ModelAgent:
+    """The agent of a trained run: its model, vocabulary and encoder; `cfg.eval` for inference."""
+    from moca_jax.training.checkpoints import load_for_inference
+
+    run_cfg, vocab, params = load_for_inference(run_dir, which)
+    rows = cfg.eval.batch_episodes
+    encoder = encoder or encoder_for(run_cfg, rows)
+    if run_cfg.model.ocl and mask_generator is None:
+        mask_generator = make_mask_generator(cfg.eval, run_cfg)
+    policy = ModelPolicy(run_cfg, vocab, params, encoder, rows=rows)
+    return ModelAgent(policy, mask_generator, cfg.eval, ocl=run_cfg.model.ocl, oe_feed=oe_feed)

@@ -1,0 +1,98 @@
+"""The jitted batched model step: lockstep rows equal single episodes; masked rows keep state."""
+
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from moca_jax.agent.agents import Episode
+from moca_jax.agent.policy import ModelPolicy, language_batch
+from moca_jax.config import load_config
+from moca_jax.data.preprocess import numericalize
+from moca_jax.data.vocab import WordVocab
+
+from tests.evaluation.fakes import make_traj
+
+REPO = Path(__file__).resolve().parents[2]
+FEAT = (2, 2, 8)
+
+
+class PixelEncoder:
+    """A stand-in frozen encoder: (N, H, W, 3) uint8 -> (N, 2, 2, 8), deterministic."""
+
+    def encode(self, frames):
+        f = np.asarray(frames, np.float32) / 255.0
+        n, h, w, _ = f.shape
+        pooled = f.reshape(n, 2, h // 2, 2, w // 2, 3).mean(axis=(2, 4))  # (n, 2, 2, 3)
+        return np.concatenate([pooled, pooled ** 2, pooled[..., :2] * 0.5], -1)
+
+
+def traj(task_id, goal, steps):
+    t = make_traj(task_id, [("MoveAhead_25", 0)])
+    t["turk_annotations"]["anns"] = [{"task_desc": goal, "high_descs": steps}]
+    return t
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cfg = load_config(REPO / "configs" / "tiny.py", ["data.lang_buckets=16,32"])
+    eps = [Episode(traj("a", "put the apple in the fridge", ["walk to the fridge"]), 0, "a"),
+           Episode(traj("b", "look at the mug", ["turn left and walk ahead to the table now"]), 0, "b")]
+    words = "put the apple in fridge walk to look at mug turn left and ahead table now".split()
+    vocab = WordVocab.build([words])
+    from moca_jax.models import build_model
+
+    model = build_model(cfg.model, len(vocab), train=False)
+    recs = [numericalize(e.traj, 0, vocab, test=True) for e in eps]
+    batch = language_batch(recs, cfg.data.lang_buckets)
+    feats, prev = np.zeros((2, *FEAT), np.float32), np.full(2, -1, np.int32)
+
+    def init(m, batch, feats, prev):  # the agent's two methods create every parameter: no scan
+        enc = m.encode(batch)
+        return m.decode_step(enc, enc["carry"], feats, prev)
+
+    rngs = {"params": jax.random.PRNGKey(0), "dropout": jax.random.PRNGKey(1)}
+    params = jax.jit(lambda r: model.init(r, batch, feats, prev, method=init))(rngs)["params"]
+    return cfg, vocab, params, eps
+
+
+def frames(seed, n):
+    return np.random.default_rng(seed).integers(0, 256, size=(n, 8, 8, 3), dtype=np.uint8)
+
+
+def test_language_batch_layout():
+    recs = [{"num": {"lang_goal": [5, 6, 2], "lang_instr": [[7, 8], [3]]}},
+            {"num": {"lang_goal": [9, 2], "lang_instr": [[3]]}}]
+    b = language_batch(recs, (4, 8))
+    np.testing.assert_array_equal(b["goal"], [[5, 6, 2, 0], [9, 2, 0, 0]])
+    np.testing.assert_array_equal(b["instr"], [[7, 8, 3, 0], [3, 0, 0, 0]])
+    np.testing.assert_array_equal(b["goal_instr"][0], [5, 6, 2, 7, 8, 3, 0, 0])
+    np.testing.assert_array_equal(b["goal_instr_len"], [6, 3])
+    assert language_batch(recs)["goal"].shape == (2, 3)  # no buckets: the group's longest
+
+
+def test_lockstep_rows_equal_single_episodes_and_masked_rows_keep_state(setup):
+    cfg, vocab, params, eps = setup
+    enc = PixelEncoder()
+    group = ModelPolicy(cfg, vocab, params, enc, rows=2)
+    group.begin(eps)
+    prevs = [np.array([-1, -1], np.int32), np.array([4, 5], np.int32), np.array([9, 3], np.int32)]
+    active = [np.array([True, True]), np.array([True, False]), np.array([True, True])]
+    outs = [group.step(frames(k, 2), prevs[k], active[k]) for k in range(3)]
+    assert outs[0].action_logits.shape == (2, 15) and outs[0].class_logits.shape == (2, 119)
+    assert outs[0].features.shape == (2, *FEAT)
+
+    for row in (0, 1):
+        alone = ModelPolicy(cfg, vocab, params, enc, rows=1)
+        alone.begin([eps[row]])
+        for k in range(3):
+            if not active[k][row]:
+                continue  # a masked-out step must not have advanced this row's state
+            out = alone.step(frames(k, 2)[row:row + 1], prevs[k][row:row + 1], np.array([True]))
+            np.testing.assert_allclose(out.action_logits[0], outs[k].action_logits[row], rtol=1e-5, atol=1e-5)
+            np.testing.assert_allclose(out.class_logits[0], outs[k].class_logits[row], rtol=1e-5, atol=1e-5)
+    # a short last group (1 episode in a 2-row policy) is padded, not recompiled
+    group.begin(eps[:1])
+    out = group.step(frames(0, 1), prevs[0][:1], np.array([True]))
+    np.testing.assert_allclose(out.action_logits[0], outs[0].action_logits[0], rtol=1e-5, atol=1e-5)
