@@ -628,7 +628,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="runs in parallel processes (clamped to what free memory allows; default 1)")
     parser.add_argument("--job-mem-gb", type=float, default=3.0,
                         help="memory one parallel run is assumed to need, for clamping --jobs (default 3)")
-    parser.add_argument("--out", default="", help="sweep folder for the table (default sweeps/<preset>-<config name>)")
+    parser.add_argument("--out", default="", help="sweep folder for the table (default sweeps/<preset>-<config name>[-<hash of the --set "
+                             "overrides>])")
     parser.add_argument("--cache", default="",
                         help="run cache shared by all sweeps (default <train.runs_dir>/sweep)")
     parser.add_argument("--dry-run", action="store_true", help="list the rows, their configs and cache state; run nothing")
@@ -656,7 +657,9 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
         seeds = seeds_for(base.train.seed, args.seeds)
         cache = Path(args.cache or os.path.join(base.train.runs_dir, "sweep"))
-        out = Path(args.out or os.path.join("sweeps", f"{preset.name}-{base.name}"))
+        # With --set the base differs from the config file's: its own folder, not the same table's.
+        default_out = f"{preset.name}-{base.name}" + (f"-{config_hash(base)[:8]}" if args.overrides else "")
+        out = Path(args.out or os.path.join("sweeps", default_out))
         units = plan(preset, base, seeds, cache, row_keys)
     except (ConfigError, SweepError) as e:
         print(f"error: {e}", file=sys.stderr)
