@@ -18,8 +18,8 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from moca_jax.alfred_spec import (ACTION_TO_ID, ACTION_VOCAB, CLASSES, LOW_ACTIONS, STOP,
-                                  has_interaction)
+from moca_jax.alfred_spec import (ACTION_TO_ID, ACTION_VOCAB, CLASSES, LOW_ACTIONS, MAX_SUBGOALS,
+                                  STOP, has_interaction)
 from moca_jax.agent import evasion
 from moca_jax.agent.ocl import IAState, empty_mask, predicted_mask, select_instance
 
@@ -41,6 +41,7 @@ class Decision:
     pred_class: int | None = None  # the IPM's class at an interaction (None elsewhere)
     no_instance: bool = False  # OCL found no instance of pred_class (a failed interaction)
     evaded: bool = False  # obstruction evasion changed the action
+    subgoal_idx: int | None = None  # the subgoal the agent is on (model: its subgoal monitor)
 
 
 class Agent(Protocol):
@@ -116,8 +117,9 @@ class ExpertAgent:
                     out.append(Decision(action=STOP, predicted=STOP))
                     continue
                 action, mask = expert_action(self.episodes[i].traj, self.k[i], obs)
+            high = self.episodes[i].traj["plan"]["low_actions"][self.k[i]]["high_idx"]
             self.k[i] += 1
-            out.append(Decision(action=action, mask=mask, predicted=action))
+            out.append(Decision(action=action, mask=mask, predicted=action, subgoal_idx=high))
         return out
 
 
@@ -164,6 +166,7 @@ class PolicyOutput:
     class_logits: np.ndarray | None = None  # (N, 119) when model.ocl
     mask_logits: np.ndarray | None = None  # (N, S, S) when not model.ocl
     features: np.ndarray | None = None  # (N, h, w, C) frozen-encoder features of the frames
+    subgoal: np.ndarray | None = None  # (N,) the subgoal monitor's low_to_high_idx / 25
 
 
 class Policy(Protocol):
@@ -242,6 +245,8 @@ class ModelAgent:
                                frame=np.asarray(obs.rgb), prev_frame=self.prev_frame[i], feat=feat,
                                prev_feat=self.prev_feat[i], epsilon=self.cfg.oe_epsilon)
         decision = Decision(action=action, predicted=predicted, evaded=action != predicted)
+        if out.subgoal is not None:
+            decision.subgoal_idx = int(round(float(out.subgoal[i]) * MAX_SUBGOALS))
         fed_id = pred_id if self.oe_feed == "predicted" else ACTION_TO_ID[action]
         self._advance(i, action, fed_id, obs, feat)
         if action == STOP or not has_interaction(action):

@@ -108,7 +108,8 @@ class ModelPolicy:
             action_logits=np.asarray(out["action_logits"])[:n],
             class_logits=np.asarray(out["class_logits"])[:n] if "class_logits" in out else None,
             mask_logits=np.asarray(out["mask_logits"])[:n] if "mask_logits" in out else None,
-            features=feats[:n])
+            features=feats[:n],
+            subgoal=np.asarray(out["subgoal"])[:n] if "subgoal" in out else None)
 
 
 def encoder_for(run_cfg, rows: int):

@@ -75,7 +75,8 @@ class _Row:
     total_conditions: int | None = None
 
 
-StepHook = Callable[[int, Any, Decision, Any], None]  # (row, observation, decision, info)
+# (row, the observation the decision was made on, decision, StepInfo or None for STOP/the end)
+StepHook = Callable[[int, Any, Decision | None, Any], None]
 
 
 def run_group(envs: Sequence[Any], agent: Agent, episodes: Sequence[Episode], *, split: str,
@@ -147,11 +148,12 @@ def _fail(row: _Row, exc: BaseException) -> None:
 
 def _apply(row: _Row, d: Decision, is_forced: bool, max_steps: int, max_fails: int, i: int,
            on_step: StepHook | None) -> None:
+    before = row.obs
     if is_forced:
         row.obs, info = row.env.step(d.action, d.mask)
         row.k += 1
         if on_step is not None:
-            on_step(i, row.obs, d, info)
+            on_step(i, before, d, info)
         if not info.success:
             row.done, row.end_reason = True, "error"
             row.error = f"expert prefix failed at low action {row.k - 1} ({d.action}): {info.error}"
@@ -167,7 +169,7 @@ def _apply(row: _Row, d: Decision, is_forced: bool, max_steps: int, max_fails: i
     row.t += 1
     row.actions.append([d.action, getattr(info, "object_id", None), bool(info.success)])
     if on_step is not None:
-        on_step(i, row.obs, d, info)
+        on_step(i, before, d, info)
     if not info.success:
         row.fails += 1
     if row.subgoal_idx is not None and row.env.subgoal_satisfied(row.subgoal_idx):
@@ -176,6 +178,8 @@ def _apply(row: _Row, d: Decision, is_forced: bool, max_steps: int, max_fails: i
         row.done, row.end_reason = True, "max_fails"
     elif row.t >= max_steps:
         row.done, row.end_reason = True, "max_steps"
+    if row.done and on_step is not None:
+        on_step(i, row.obs, None, None)  # the final frame
 
 
 def _record(row: _Row, split: str) -> dict:

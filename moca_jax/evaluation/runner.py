@@ -110,7 +110,16 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(spec: dict) -> None:
-    """Build the agent(s) and envs once per process (spawned workers and the main process)."""
+    """Build the envs once per process (spawned workers and the main process). A failure is
+    kept and raised by the first group (a raising Pool initializer would respawn forever)."""
+    try:
+        _setup_worker(spec)
+    except Exception as exc:  # noqa: BLE001
+        _WORKER.clear()
+        _WORKER["setup_error"] = exc
+
+
+def _setup_worker(spec: dict) -> None:
     import importlib
 
     cfg = from_dict(spec["cfg"])
@@ -154,6 +163,8 @@ def _run_items(items: Sequence[WorkItem]) -> list[dict]:
     from moca_jax.agent.agents import Episode
     from moca_jax.evaluation.rollout import error_summary, run_group
 
+    if "setup_error" in _WORKER:  # not an episode's failure: the whole evaluation cannot run
+        raise _WORKER["setup_error"]
     spec, cfg = _WORKER["spec"], _WORKER["cfg"]
     split = items[0].split
     subgoals = items[0].subgoal_idx is not None
@@ -167,8 +178,9 @@ def _run_items(items: Sequence[WorkItem]) -> list[dict]:
             err, tb = error_summary(exc)
             records.append(_error_record(it, err, tb))
     if episodes:
+        agent = _agent_for(subgoals)  # raises (the evaluation stops) if the run cannot be loaded
         video = _video_recorder(spec, ok_items, episodes)
-        records += run_group(_WORKER["envs"], _agent_for(subgoals), episodes, split=split,
+        records += run_group(_WORKER["envs"], agent, episodes, split=split,
                              max_steps=cfg.eval.max_steps, max_fails=cfg.eval.max_fails,
                              subgoal_idxs=[it.subgoal_idx for it in ok_items] if subgoals else None,
                              on_step=video.on_step if video else None)
@@ -241,6 +253,11 @@ def _diff(old, new) -> str:
     return ", ".join(keys) or "?"
 
 
+def default_out_dir(run_dir, data_root, agent: str) -> Path:
+    """<run>/eval for a model, <data>/eval/<agent> for the baselines."""
+    return Path(run_dir) / "eval" if run_dir else Path(data_root) / "eval" / agent
+
+
 def _chunks(items: list[WorkItem], n: int) -> list[list[WorkItem]]:
     return [items[i:i + n] for i in range(0, len(items), n)]
 
@@ -277,9 +294,7 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
     splits = list(splits)
     if not splits:
         raise EvalError("no split to evaluate (pass --split valid_seen ...)")
-    if out_dir is None:
-        out_dir = Path(run_dir) / "eval" if run_dir else data_root / "eval" / agent
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir) if out_dir is not None else default_out_dir(run_dir, data_root, agent)
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = _fingerprint(cfg, agent, str(run_dir) if run_dir else None, which)
     _check_meta(out_dir, meta, fresh)
@@ -360,5 +375,5 @@ def load_records(out_dir: str | os.PathLike, split: str, subgoals: bool = False)
     return [r for _, r in sorted(log.load().items())]
 
 
-__all__ = ["evaluate", "collect", "build_agent", "apply_preset", "PRESETS", "EvalError", "AGENTS",
+__all__ = ["evaluate", "collect", "default_out_dir", "build_agent", "apply_preset", "PRESETS", "EvalError", "AGENTS",
            "task_key", "load_records"]

@@ -107,3 +107,23 @@ def test_bad_requests(data, tmp_path):
     with pytest.raises(EvalError, match="valid_unknown"):
         evaluate(cfg(), agent="expert", data_root=data, splits=["valid_unknown"],
                  out_dir=tmp_path / "o", env_factory=FAKE, progress=False)
+
+
+def test_videos_and_leaderboard_export(data, tmp_path):
+    from moca_jax.evaluation.export import export_actions
+
+    out = tmp_path / "v"
+    run(data, out, agent="expert", video=2, batch_episodes=3)
+    videos = sorted((out / "videos").iterdir())
+    assert len(videos) == 2 and all(v.stat().st_size > 0 for v in videos)
+    dump = export_actions({"tests_seen": load_records(out, "valid_seen")}, tmp_path / "actions.json")
+    assert json.loads((tmp_path / "actions.json").read_text()) == dump
+    assert len(dump["tests_seen"]) == 8 and all(len(d) == 1 for d in dump["tests_seen"])
+    actions = [d["s0"] for d in dump["tests_seen"] if "s0" in d][0]
+    assert actions == [
+        {"action": "MoveAhead", "forceAction": True},
+        {"action": "PickupObject", "objectId": "Obj|0"},
+        {"action": "RotateLeft", "forceAction": True},
+        {"action": "PutObject", "objectId": "Obj|0", "receptacleObjectId": "Obj|0", "forceAction": True,
+         "placeStationary": True},
+    ]
