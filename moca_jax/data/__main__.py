@@ -128,7 +128,7 @@ def _shapes(args) -> int:
     from moca_jax.data.preprocess import SplitIndex
 
     index = SplitIndex.load(args.root, args.split)
-    samples = make_samples(index, [f"v{i}" for i in range(args.variants)])
+    samples = make_samples(index, ["orig"] + [f"colorswap{i}" for i in range(1, args.variants)])
     collate = Collator(time_buckets=_ints(args.time_buckets), lang_buckets=_ints(args.lang_buckets))
     batches = Batches(samples, args.batch, collate, seed=args.seed, prefetch=0)
     print(describe_shapes(batches.epoch_shapes(args.epoch)))

@@ -6,7 +6,7 @@ a training trajectory is a separate sample (original + variants; validation uses
 up to `time_buckets` / `lang_buckets` (empty = the batch maximum, MOCA's padding), filler rows
 (`sample_valid=False`, all zeros, every length 0) complete a short batch so every batch has the
 same B. Features are memory-mapped (`<traj_dir>/features/<variant>.npy`) and cast to float32
-row by row, so only the batch is ever in memory.
+row by row, so only the batch is ever in memory (`moca_jax.data.features.FeatureStore`).
 
 `Batches` orders the samples: a permutation drawn from (seed, epoch) alone, so `batches(epoch,
 start_step)` resumes exactly; `epoch_shapes(epoch)` lists the distinct padded shapes (= jit
@@ -28,10 +28,9 @@ import numpy as np
 
 from moca_jax.alfred_spec import FRAME_SIZE
 from moca_jax.data import rle
+from moca_jax.data.features import FeatureStore
 from moca_jax.data.preprocess import SplitIndex, load_pp
 from moca_jax.data.schema import DataError
-
-FEATURES_DIR = "features"
 
 # MOCA removes these 6 training trajectories (20 annotations) as imperfect (its not_perfect_list).
 NOT_PERFECT: frozenset[str] = frozenset({
@@ -59,7 +58,7 @@ class Sample:
 
     @property
     def features(self) -> Path:
-        return self.traj_dir / FEATURES_DIR / f"{self.variant}.npy"
+        return FeatureStore(self.traj_dir).path(self.variant)
 
 
 def make_samples(index: SplitIndex, variants: Sequence[str] = ("orig",),
@@ -112,19 +111,10 @@ class BatchDims(NamedTuple):
     Lgi: int
 
 
-def read_features(path: Path, length: int) -> np.ndarray:
-    """The first `length` rows of a feature file, memory-mapped (not yet read)."""
-    try:
-        arr = np.load(path, mmap_mode="r")
-    except FileNotFoundError:
-        raise DataError(f"{path}: feature file missing; expected ({length}, h, w, C) features "
-                        "(made by the perception package's feature extraction)") from None
-    except (ValueError, OSError) as e:
-        raise DataError(f"{path}: unreadable feature file ({e}); expected a .npy array ({length}, h, w, C)") from None
-    if arr.ndim != 4 or arr.shape[0] < length or arr.dtype.kind != "f":
-        raise DataError(f"{path}: feature array has shape {arr.shape} and dtype {arr.dtype}; "
-                        f"expected float ({length}, h, w, C): one row per action incl. stop, channels last")
-    return arr[:length]
+def read_features(traj_dir: Path, variant: str, length: int,
+                  grid: tuple[int, int, int] | None = None) -> np.ndarray:
+    """A sample's `(length, h, w, C)` features, memory-mapped (the perception package's store)."""
+    return FeatureStore(traj_dir).read(variant, length=length, grid=grid)
 
 
 class Collator:
@@ -158,12 +148,9 @@ class Collator:
             raise ValueError(f"collate needs 1..{batch_size} samples, got {len(samples)}")
         d = self.dims(samples, batch_size)
         B, T = d.B, d.T
-        feats = [read_features(s.features, s.length) for s in samples]
-        shape = self.feature_shape or tuple(feats[0].shape[1:])
-        for s, f in zip(samples, feats):
-            if tuple(f.shape[1:]) != tuple(shape):
-                raise DataError(f"{s.features}: feature rows have shape {tuple(f.shape[1:])}; expected {tuple(shape)} "
-                                "like the rest of the batch (h, w, C)")
+        first = read_features(samples[0].traj_dir, samples[0].variant, samples[0].length, self.feature_shape)
+        shape = tuple(first.shape[1:])  # every row of a batch must have the same (h, w, C)
+        feats = [first] + [read_features(s.traj_dir, s.variant, s.length, shape) for s in samples[1:]]
         out = {
             "goal": np.zeros((B, d.Lg), np.int32), "goal_len": np.zeros(B, np.int32),
             "instr": np.zeros((B, d.Li), np.int32), "instr_len": np.zeros(B, np.int32),
@@ -324,5 +311,5 @@ def describe_shapes(shapes: dict[BatchDims, int]) -> str:
 
 __all__ = [
     "Sample", "make_samples", "split_samples", "NOT_PERFECT", "bucket_length", "BatchDims",
-    "Collator", "Batches", "prefetch", "read_features", "describe_shapes", "FEATURES_DIR",
+    "Collator", "Batches", "prefetch", "read_features", "describe_shapes",
 ]

@@ -73,7 +73,8 @@ def read_json(path: str | os.PathLike, what: str = "JSON file") -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:
-        hint = " (the file looks truncated)" if e.pos >= len(text.rstrip()) else ""
+        # A JSON document ends by closing its top-level object or list; a cut-off file does not.
+        hint = " (the file looks truncated)" if not text.rstrip().endswith(("}", "]")) else ""
         raise DataError(
             f"{path}: invalid JSON at line {e.lineno} column {e.colno}{hint}: {e.msg}; expected a {what}"
         ) from None
