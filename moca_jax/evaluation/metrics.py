@@ -74,6 +74,8 @@ def aggregate(records: Iterable[Mapping]) -> dict[str, float]:
         "episodes": n,
         "successes": n_success,
         "errors": sum(1 for r in records if r.get("error")),
+        # False for test splits (no goal conditions, no expert plan): the numbers are not scores
+        "scored": ts_total > 0 or L_total > 0,
     }
 
 

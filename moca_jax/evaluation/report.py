@@ -13,6 +13,8 @@ def _pct(metrics: dict, key: str, plw_key: str) -> str:
     """'25.85 (18.95)': the metric with its path-length-weighted value in parentheses."""
     if not metrics:
         return "-"
+    if metrics.get("scored") is False:
+        return "n/a"  # a test split: only the leaderboard can score it
     return f"{100 * metrics[key]:.2f} ({100 * metrics[plw_key]:.2f})"
 
 

@@ -93,7 +93,8 @@ def run_group(envs: Sequence[Any], agent: Agent, episodes: Sequence[Episode], *,
     for row in rows:
         try:
             row.obs = row.env.reset(row.episode.traj)
-            row.total_conditions = int(row.env.goal_conditions()[1])
+            if _scored(row.episode.traj):
+                row.total_conditions = int(row.env.goal_conditions()[1])
             if row.subgoal_idx is not None:
                 low = row.episode.traj["plan"]["low_actions"]
                 row.prefix = sum(1 for a in low if a["high_idx"] < row.subgoal_idx)
@@ -132,6 +133,11 @@ def run_group(envs: Sequence[Any], agent: Agent, episodes: Sequence[Episode], *,
             except Exception as exc:  # noqa: BLE001
                 _fail(row, exc)
     return [_record(r, split) for r in rows]
+
+
+def _scored(traj: dict) -> bool:
+    """Test-split files (no task_type / plan) run for the leaderboard dump but have no score."""
+    return "task_type" in traj and "plan" in traj
 
 
 def _placeholder(rows: list[_Row]):
@@ -199,7 +205,9 @@ def _record(row: _Row, split: str) -> dict:
         return base
     met, total = 0, row.total_conditions
     success = False
-    if not row.error:
+    if not _scored(traj):
+        total = 0  # contributes nothing to GC; success stays False (the leaderboard scores it)
+    elif not row.error:
         met, total = (int(x) for x in row.env.goal_conditions())
         success = bool(row.env.goal_satisfied())
     if total is None:
