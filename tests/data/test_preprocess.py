@@ -9,7 +9,7 @@ import pytest
 
 from moca_jax.alfred_spec import ACTION_TO_ID, CLASS_TO_ID, STOP_ID, class_label_from_object_id
 from moca_jax.data import preprocess as pp
-from moca_jax.data.schema import DataError, iter_split, load_splits
+from moca_jax.data.schema import DataError
 from moca_jax.data.vocab import GOAL_ID, STOP_ID as WORD_STOP_ID, WordVocab
 
 from tests.data.synth import make_traj, random_segments, write_root
@@ -17,25 +17,6 @@ from tests.data.synth import make_traj, random_segments, write_root
 MERGE_TASK = "pick_two_obj_and_place-AppleSliced-None-CounterTop-10/trial_T20190907_061009_396474"
 NO_END_TASK = "pick_clean_then_place_in_recep-Cloth-None-CounterTop-424/trial_T20190908_100512_362932"
 VALID = ("valid_seen", "valid_unseen")
-
-
-@pytest.fixture(scope="module")
-def valid_copy(alfred_valid_root, alfred_splits_file, tmp_path_factory) -> Path:
-    """A root of symlinks to the real valid files, so pp records are written outside the shared fixture."""
-    root = tmp_path_factory.mktemp("valid_pp") / "json"
-    for split in VALID:
-        for ref in iter_split(alfred_valid_root, load_splits(alfred_splits_file), split):
-            (root / split / ref.task).mkdir(parents=True)
-            (root / split / ref.task / "traj_data.json").symlink_to(ref.path)
-    (root / "splits.json").symlink_to(alfred_splits_file)
-    return root
-
-
-@pytest.fixture(scope="module")
-def valid_pp(valid_copy):
-    splits = load_splits(valid_copy / "splits.json")
-    vocab = pp.build_vocab(valid_copy, splits, VALID, progress=False)
-    return pp.preprocess_root(valid_copy, None, VALID, vocab, progress=False)
 
 
 def _record(root: Path, split: str, task: str, r: int) -> dict:

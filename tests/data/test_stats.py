@@ -1,0 +1,79 @@
+"""`python -m moca_jax.data stats|preprocess|shapes` on ALFRED's valid files and a synthetic root."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from moca_jax.data import preprocess as pp
+from moca_jax.data.__main__ import main
+from moca_jax.data.stats import root_stats
+
+from tests.data.synth import make_traj, random_segments, write_root
+
+# ALFRED's published counts (facts file §4.1, §4.2).
+PUBLISHED = {
+    "valid_seen": (251, 820, {"pick_and_place_simple": 46, "pick_two_obj_and_place": 33, "look_at_obj_in_light": 29,
+                              "pick_clean_then_place_in_recep": 37, "pick_heat_then_place_in_recep": 34,
+                              "pick_cool_then_place_in_recep": 38, "pick_and_place_with_movable_recep": 34}),
+    "valid_unseen": (255, 821, {"pick_and_place_simple": 30, "pick_two_obj_and_place": 24, "look_at_obj_in_light": 54,
+                                "pick_clean_then_place_in_recep": 36, "pick_heat_then_place_in_recep": 42,
+                                "pick_cool_then_place_in_recep": 36, "pick_and_place_with_movable_recep": 33}),
+}
+
+
+def test_stats_equal_the_published_counts(alfred_valid_root, alfred_splits_file, tmp_path, capsys):
+    out_json = tmp_path / "stats.json"
+    rc = main(["stats", "--root", str(alfred_valid_root), "--split", "valid_seen", "--split", "valid_unseen",
+               "--no-progress", "--json", str(out_json)])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "== valid_seen: 251 trajectories, 820 annotations" in printed
+    assert "== valid_unseen: 255 trajectories, 821 annotations" in printed
+    assert printed.count("top 10 interaction classes") == 2
+    stats = json.loads(out_json.read_text())
+    for split, (trajs, anns, types) in PUBLISHED.items():
+        st = stats[split]
+        assert (st["trajectories"], st["annotations"], st["task_types"]) == (trajs, anns, types)
+    # Facts §2.2/§4.3/§4.4: lengths, missing End, the merge case.
+    assert (stats["valid_seen"]["low_actions_max"], stats["valid_unseen"]["low_actions_max"]) == (165, 137)
+    assert round(stats["valid_seen"]["low_actions_mean"], 1) == 50.1
+    assert (stats["valid_seen"]["missing_end"], stats["valid_unseen"]["missing_end"]) == (42, 29)
+    assert (stats["valid_seen"]["short_annotations"], stats["valid_unseen"]["short_annotations"]) == (0, 6)
+    assert list(stats["valid_unseen"]["interaction_classes"])[:3] == ["Microwave", "Fridge", "Cabinet"]
+
+
+def test_preprocess_cli_on_valid_seen(valid_copy, valid_pp, tmp_path, capsys):
+    vocab_path = tmp_path / "vocab.json"
+    valid_pp.vocab.save(vocab_path)
+    rc = main(["preprocess", "--root", str(valid_copy), "--split", "valid_seen", "--vocab", str(vocab_path),
+               "--no-progress"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "valid_seen: 820 annotations numericalised" in out
+    assert "0 records written" in out  # the fixture's records are fresh caches for this vocabulary
+
+
+def test_simulator_style_root_and_shapes(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    root = write_root(tmp_path / "sim", {"train": [make_traj(random_segments(rng), n_anns=2, seed=i) for i in range(4)],
+                                         "valid_seen": [make_traj(random_segments(rng), seed=9)]})
+    stats = root_stats(root, progress=False)  # finds <root>/splits.json
+    assert (stats["train"].trajectories, stats["train"].annotations) == (4, 8)
+    assert stats["train"].interaction_classes == {"Apple": 4, "CounterTop": 4}
+    assert main(["preprocess", "--root", str(root), "--no-progress"]) == 0
+    assert "train: 8 annotations" in capsys.readouterr().out
+    assert main(["shapes", "--root", str(root), "--batch", "3", "--variants", "2", "--time-buckets", "64"]) == 0
+    out = capsys.readouterr().out
+    assert "distinct batch shapes over 6 batches" in out
+
+
+def test_errors_and_help(tmp_path, capsys):
+    assert main(["stats", "--root", str(tmp_path / "missing")]) == 2
+    assert "error: " in capsys.readouterr().err
+    for command in ([], ["stats"], ["preprocess"], ["shapes"]):
+        with pytest.raises(SystemExit) as e:
+            main([*command, "--help"])
+        assert e.value.code == 0
+    assert "split file" in capsys.readouterr().out
