@@ -1,0 +1,263 @@
+"""The Env API (docs/contracts.md §2): reset from a traj_data dict, step with action + mask.
+
+    env = Env(frame_size=300)
+    obs = env.reset(traj)                 # the traj_data.json dict
+    obs, info = env.step("PickupObject", mask)
+    env.goal_conditions(), env.goal_satisfied(), env.subgoal_satisfied(high_idx)
+
+An unknown action or a bad mask is a failed step with an error string, never an exception.
+A step that changes nothing (a blocked MoveAhead, any failure) returns the previous frame
+object unchanged, so the next frame is pixel-identical (what obstruction evasion detects).
+`iter_trajectory_frames` replays a trajectory's low actions with their RLE masks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from moca_jax import alfred_spec
+from moca_jax.env.render import DEFAULT_FOV, Renderer
+from moca_jax.env.scene import AgentPose, Scene, SceneError, agent_pose_from_alfred, scene_from_alfred
+from moca_jax.env.tasks import Task, TaskError, goal_conditions_met, subgoal_satisfied
+from moca_jax.env.world import VISIBILITY_DISTANCE, World
+
+
+class EnvError(ValueError):
+    """A trajectory the simulator cannot set up (bad `scene`, `task_type`, `pddl_params`)."""
+
+
+@dataclass
+class Observation:
+    """One frame: RGB, instance ids (0 = background), and what each id is."""
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    instances: np.ndarray  # (H, W) int32
+    objects: dict[int, tuple[str, str]] = field(default_factory=dict)  # id -> (objectId, class)
+
+    def mask_of(self, object_id: str) -> np.ndarray:
+        """The object's pixels in this frame (empty when it is not in view)."""
+        for iid, (oid, _) in self.objects.items():
+            if oid == object_id:
+                return self.instances == iid
+        return np.zeros(self.instances.shape, bool)
+
+
+@dataclass
+class StepInfo:
+    success: bool
+    error: str = ""
+    object_id: str | None = None
+    action: str = ""
+
+
+class Env:
+    """ALFRED-like environment over the simulator.
+
+    Args:
+      frame_size: rendered frame size (square; ALFRED: 300).
+      fov: horizontal field of view in degrees (THOR: 90).
+      reach: interaction/visibility distance in metres (ALFRED: 1.5).
+      alfred_state_reset: replicate ALFRED's reset-to-empty quirk of the heated/cooled/cleaned
+        sets (see World); default False.
+      min_reach_distance: GotoLocation subgoal criterion in actions (MOCA: 5, ALFRED HEAD: 3).
+    """
+
+    def __init__(self, frame_size: int = alfred_spec.FRAME_SIZE, *, fov: float = DEFAULT_FOV,
+                 reach: float = VISIBILITY_DISTANCE, alfred_state_reset: bool = False,
+                 min_reach_distance: int = 5):
+        self.frame_size = int(frame_size)
+        self.fov = float(fov)
+        self.reach = float(reach)
+        self.alfred_state_reset = bool(alfred_state_reset)
+        self.min_reach_distance = int(min_reach_distance)
+        self.world: World | None = None
+        self.scene: Scene | None = None
+        self.task: Task | None = None
+        self.high_pddl: list[dict] = []
+        self.renderer: Renderer | None = None
+        self._obs: Observation | None = None
+        self._obs_version = -1
+        self._renderers: dict[tuple[int, int], Renderer] = {}
+
+    # -- setup ------------------------------------------------------------------------------------
+    def reset(self, traj: dict) -> Observation:
+        """Rebuild the initial state of a traj_data dict (its `scene`, task and plan)."""
+        if not isinstance(traj, dict):
+            raise EnvError(f"traj_data: expected a dict, got {type(traj).__name__}")
+        sd = traj.get("scene")
+        if not isinstance(sd, dict):
+            raise EnvError("traj_data: missing key 'scene' (a dict with scene_num, random_seed, object_poses, ...)")
+        try:
+            scene = scene_from_alfred(sd, "traj_data.scene")
+            pose = agent_pose_from_alfred(sd, "traj_data.scene")
+        except SceneError as e:
+            raise EnvError(str(e)) from None
+        task = None
+        if "task_type" in traj:
+            try:
+                task = Task.from_traj(traj)
+            except TaskError as e:
+                raise EnvError(str(e)) from None
+        plan = traj.get("plan", {})
+        high = plan.get("high_pddl", []) if isinstance(plan, dict) else []
+        return self.reset_scene(scene, pose, task=task, high_pddl=high)
+
+    def reset_scene(self, scene: Scene, agent: AgentPose | None = None, *, task: Task | None = None,
+                    high_pddl: list[dict] | None = None) -> Observation:
+        """Start an episode on a Scene directly (the expert and tests use this)."""
+        if not scene.navigable[agent.cell if agent else scene.start_pose.cell]:
+            raise EnvError(f"scene {scene.scene_num}: the agent's start cell is not navigable")
+        self.scene = scene
+        self.world = World(scene, agent=agent, reach=self.reach, alfred_state_reset=self.alfred_state_reset)
+        self.task = task
+        self.high_pddl = list(high_pddl or [])
+        key = (id(scene), scene.scene_num)
+        r = self._renderers.get(key)
+        if r is None or r.scene is not scene:
+            r = Renderer(scene, self.frame_size, self.fov)
+            self._renderers = {key: r}  # one scene at a time: keep the cache bounded
+        self.renderer = r
+        self._obs_version = -1
+        return self.observation()
+
+    # -- observation ------------------------------------------------------------------------------
+    def observation(self) -> Observation:
+        """The current frame (rendered only when the state changed since the last one)."""
+        w = self._require()
+        if self._obs is not None and self._obs_version == w.version:
+            return self._obs
+        rgb, inst = self.renderer.render(w)
+        present = np.bincount(inst.ravel(), minlength=len(w.id_to_object))
+        w.set_frame(present)
+        objs = {}
+        for iid in np.flatnonzero(present):
+            if iid == 0 or iid >= len(w.id_to_object):
+                continue
+            oid = w.id_to_object[iid]
+            if oid is not None and oid in w.objects:
+                objs[int(iid)] = (oid, w.objects[oid].object_type)
+        self._obs = Observation(rgb, inst, objs)
+        self._obs_version = w.version
+        return self._obs
+
+    def _require(self) -> World:
+        if self.world is None:
+            raise RuntimeError("Env.step/observation before Env.reset")
+        return self.world
+
+    # -- stepping ---------------------------------------------------------------------------------
+    def step(self, action: str, mask: np.ndarray | None = None) -> tuple[Observation, StepInfo]:
+        """Execute one low action; interactions pick their target from `mask` (va_interact)."""
+        w = self._require()
+        if not isinstance(action, str) or action not in alfred_spec.LOW_ACTIONS:
+            info = StepInfo(False, f"unknown action {action!r}: expected one of {', '.join(alfred_spec.LOW_ACTIONS)}",
+                            None, str(action))
+            w.last_action_success, w.last_error = False, info.error
+            return self.observation(), info
+        if not alfred_spec.has_interaction(action):
+            r = w.apply(action)
+            return self.observation(), StepInfo(r.success, r.error, None, action)
+        obs = self.observation()
+        if mask is None:
+            info = StepInfo(False, f"{action} needs an interaction mask", None, action)
+            w.last_action_success, w.last_error = False, info.error
+            return obs, info
+        try:
+            m = np.asarray(mask)
+        except Exception:  # an object numpy cannot read as an array
+            m = None
+        if m is None or m.ndim != 2 or m.shape != obs.instances.shape:
+            shape = getattr(m, "shape", None)
+            info = StepInfo(False, f"Bad interact mask: expected shape {obs.instances.shape}, got {shape}",
+                            None, action)
+            w.last_action_success, w.last_error = False, info.error
+            return obs, info
+        oid, err = w.target_from_mask(m, obs.instances)
+        if oid is None:
+            w.last_action_success, w.last_error = False, err
+            return obs, StepInfo(False, err, None, action)
+        return self.step_object(action, oid)
+
+    def step_object(self, action: str, object_id: str | None = None) -> tuple[Observation, StepInfo]:
+        """Execute an action on a known objectId (no mask): for the expert planner.
+
+        The target must still be visible in the current frame, as with a mask.
+        """
+        w = self._require()
+        if alfred_spec.has_interaction(action) and object_id is not None:
+            self.observation()
+            if not w.is_visible(object_id) and object_id in w.objects and not w.is_hidden(object_id) \
+                    and w.in_reach(object_id):
+                err = f"{action} failed: {object_id} is not visible"
+                w.last_action_success, w.last_error = False, err
+                return self.observation(), StepInfo(False, err, object_id, action)
+        r = w.apply(action, object_id)
+        return self.observation(), StepInfo(r.success, r.error, r.object_id, action)
+
+    # -- task -------------------------------------------------------------------------------------
+    def goal_conditions(self) -> tuple[int, int]:
+        """(met, total) of ALFRED's goal conditions for the current task on the current state."""
+        if self.task is None:
+            raise RuntimeError("Env.goal_conditions: the episode has no task (reset with a traj that has task_type)")
+        self.observation()  # visibility of the current frame
+        return goal_conditions_met(self._require(), self.task)
+
+    def goal_satisfied(self) -> bool:
+        s, ts = self.goal_conditions()
+        return s == ts
+
+    def subgoal_satisfied(self, high_idx: int) -> bool:
+        """ALFRED's reward criterion for plan.high_pddl[high_idx] on the current state."""
+        if not 0 <= high_idx < len(self.high_pddl):
+            raise IndexError(f"high_idx {high_idx} out of range: the plan has {len(self.high_pddl)} subgoals")
+        self.observation()
+        nxt = self.high_pddl[high_idx + 1] if high_idx + 1 < len(self.high_pddl) else None
+        return subgoal_satisfied(self._require(), self.high_pddl[high_idx], nxt,
+                                 min_reach_distance=self.min_reach_distance)
+
+
+class ReplayError(RuntimeError):
+    """A trajectory's low actions do not replay (the trajectory does not match the simulator)."""
+
+
+def _decode_rle(rle, size: int) -> np.ndarray:
+    from moca_jax.env.trajectory import rle_decode  # the one RLE codec of the simulator
+    return rle_decode(rle, size)
+
+
+def iter_trajectory_frames(traj: dict, frame_size: int = alfred_spec.FRAME_SIZE, *,
+                           env: Env | None = None, check: bool = True) -> Iterator[Observation]:
+    """Replay plan.low_actions from the initial state: the T+1 observations (before each action,
+    then the final one). Interactions use the trajectory's RLE masks (drawn over frames of
+    `traj['sim']['frame_size']`, default 300; rescaled to `frame_size` when they differ).
+    With `check`, a low action that fails raises ReplayError naming its index.
+    """
+    env = env or Env(frame_size)
+    if env.frame_size != frame_size:
+        raise ValueError(f"env renders {env.frame_size}px frames, asked for {frame_size}")
+    obs = env.reset(traj)
+    yield obs
+    mask_size = int((traj.get("sim") or {}).get("frame_size", alfred_spec.FRAME_SIZE))
+    for k, low in enumerate(traj.get("plan", {}).get("low_actions", [])):
+        da = low.get("discrete_action", {})
+        action = da.get("action")
+        mask = None
+        if alfred_spec.has_interaction(str(action)):
+            rle = (da.get("args") or {}).get("mask")
+            if rle is None:
+                raise ReplayError(f"low_actions[{k}] ({action}): no mask in discrete_action.args")
+            mask = _decode_rle(rle, mask_size)
+            if mask_size != frame_size:
+                mask = cv2.resize(mask.astype(np.uint8), (frame_size, frame_size),
+                                  interpolation=cv2.INTER_NEAREST).astype(bool)
+        obs, info = env.step(action, mask)
+        if check and not info.success:
+            raise ReplayError(f"low_actions[{k}] ({action}) failed on replay: {info.error}")
+        yield obs
+
+
+__all__ = ["Env", "EnvError", "Observation", "StepInfo", "iter_trajectory_frames", "ReplayError"]
