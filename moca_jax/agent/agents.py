@@ -201,6 +201,11 @@ class ModelAgent:
         if self.oe_feed not in ("predicted", "executed"):
             raise ValueError(f"eval.oe_feed is {self.oe_feed!r}; expected predicted or executed")
 
+    def with_feed(self, oe_feed: str | None) -> "ModelAgent":
+        """The same model and mask generator with another feedback choice (no reload/recompile)."""
+        return ModelAgent(self.policy, self.mask_generator, self.cfg, ocl=self.ocl,
+                          oe_feed=oe_feed or self.cfg.oe_feed)
+
     def begin(self, episodes, observations):
         n = len(episodes)
         self.policy.begin(episodes)

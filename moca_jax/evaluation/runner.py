@@ -133,18 +133,22 @@ def _setup_worker(spec: dict) -> None:
 
 
 def _agent_for(subgoals: bool):
-    """The agent; the subgoal evaluation feeds back the executed action (eval_subgoals.py)."""
-    key = "subgoal" if subgoals else "task"
-    if key not in _WORKER["agents"]:
+    """The agent; the subgoal evaluation feeds back `eval.subgoal_oe_feed` (eval_subgoals.py:
+    the executed action), sharing the loaded model."""
+    agents = _WORKER["agents"]
+    if "task" not in agents:
         spec, cfg = _WORKER["spec"], _WORKER["cfg"]
-        _WORKER["agents"][key] = build_agent(spec["agent"], cfg, run_dir=spec["run_dir"],
-                                             which=spec["which"],
-                                             oe_feed=cfg.eval.subgoal_oe_feed if subgoals else None)
-    return _WORKER["agents"][key]
+        agents["task"] = build_agent(spec["agent"], cfg, run_dir=spec["run_dir"], which=spec["which"])
+    if not subgoals:
+        return agents["task"]
+    if "subgoal" not in agents:
+        task_agent = agents["task"]
+        agents["subgoal"] = (task_agent.with_feed(_WORKER["cfg"].eval.subgoal_oe_feed)
+                             if hasattr(task_agent, "with_feed") else task_agent)
+    return agents["subgoal"]
 
 
-def build_agent(kind: str, cfg: Config, *, run_dir: str | None = None, which: str = "best_seen",
-                oe_feed: str | None = None):
+def build_agent(kind: str, cfg: Config, *, run_dir: str | None = None, which: str = "best_seen"):
     from moca_jax.agent.agents import ExpertAgent, RandomAgent
 
     if kind == "expert":
@@ -154,7 +158,7 @@ def build_agent(kind: str, cfg: Config, *, run_dir: str | None = None, which: st
     if kind == "model":
         from moca_jax.agent.policy import build_model_agent
 
-        return build_model_agent(cfg, run_dir, which=which, oe_feed=oe_feed)
+        return build_model_agent(cfg, run_dir, which=which)
     raise EvalError(f"unknown agent {kind!r}; expected one of {', '.join(AGENTS)}")
 
 

@@ -1,0 +1,81 @@
+"""The model agent through the whole runner: a run folder (config, vocab, orbax checkpoint,
+encoder weights) with random weights, evaluated on the fake env with oracle masks."""
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from moca_jax.config import load_config, read_config_json, save_config
+from moca_jax.evaluation.runner import evaluate, load_records
+
+from tests.evaluation.fakes import make_traj, write_dataset
+
+REPO = Path(__file__).resolve().parents[2]
+PLAN = [("MoveAhead_25", 0), ("PickupObject", 1), ("RotateLeft_90", 2), ("PutObject", 3)]
+HIGH = ["GotoLocation", "PickupObject", "GotoLocation", "PutObject"]
+
+
+@pytest.fixture(scope="module")
+def run_and_data(tmp_path_factory):
+    from moca_jax.agent.policy import language_batch
+    from moca_jax.data.preprocess import annotation_tokens
+    from moca_jax.data.vocab import WordVocab
+    from moca_jax.models import build_model
+    from moca_jax.perception.convert import save_variables
+    from moca_jax.perception.encoder import random_encoder
+    from moca_jax.training.checkpoints import RunCheckpoints
+
+    tmp = tmp_path_factory.mktemp("model_eval")
+    trajs = [make_traj(f"s{i}", PLAN, high=HIGH) for i in range(3)]
+    for i, t in enumerate(trajs):  # different language lengths per episode
+        t["turk_annotations"]["anns"] = [{"task_desc": "put the apple away " + "now " * i,
+                                          "high_descs": ["walk"] * 4}] * 2
+    data = write_dataset(tmp / "data", {"valid_seen": trajs})
+
+    enc = random_encoder(32, width=8, batch_size=1)
+    weights = save_variables(tmp / "encoder.npz", jax.device_get(enc.variables), {"width": 8})
+    cfg = load_config(REPO / "configs" / "tiny.py", [f"perception.encoder_weights={weights}",
+                                                    "perception.image_size=32", "env.frame_size=16",
+                                                    "eval.mask_generator=oracle", "eval.max_steps=6"])
+    run = tmp / "run"
+    run.mkdir()
+    save_config(cfg, run / "config.json")
+    vocab = WordVocab.build([annotation_tokens(t["turk_annotations"]["anns"][0])[0] for t in trajs] + [["walk"]])
+    vocab.save(run / "vocab.json")
+    model = build_model(cfg.model, len(vocab), train=False)
+    h, w, C = enc.feature_shape
+    rec = {"num": {"lang_goal": [4, 5, 2], "lang_instr": [[6], [3]]}}
+    batch = language_batch([rec], cfg.data.lang_buckets)
+
+    def init(m, batch, feats, prev):
+        e = m.encode(batch)
+        return m.decode_step(e, e["carry"], feats, prev)
+
+    params = jax.jit(lambda r: model.init(r, batch, np.zeros((1, h, w, C), np.float32),
+                                          np.full(1, -1, np.int32), method=init))(
+        {"params": jax.random.PRNGKey(0), "dropout": jax.random.PRNGKey(1)})["params"]
+    ck = RunCheckpoints(run)
+    ck.save("best_seen", 0, jax.device_get(params), {"epoch": 0})
+    ck.close()
+    return run, data
+
+
+def test_model_agent_through_the_runner(run_and_data, tmp_path):
+    """Loads the run, steps 2 episodes in lockstep, runs tasks and subgoals with one compile.
+    (Lockstep = single episodes is tested on the policy itself in tests/agent/test_policy.py.)"""
+    run, data = run_and_data
+    cfg = read_config_json(run / "config.json")
+    res = evaluate(cfg, run_dir=run, agent="model", data_root=data, splits=["valid_seen"],
+                   progress=False, env_factory="tests.evaluation.fakes:FakeEnv",
+                   out_dir=tmp_path / "out", batch_episodes=2, subgoals=True)
+    recs = load_records(tmp_path / "out", "valid_seen")
+    assert len(recs) == 6 and res["valid_seen"]["all"]["episodes"] == 6
+    assert all(not r["error"] for r in recs), recs[0]["error"]
+    assert all(r["end_reason"] in ("stop", "max_steps", "max_fails") for r in recs)
+    assert all(0 <= r["steps"] <= 6 for r in recs)
+    assert res["valid_seen"]["subgoals"]["all"]["evals"] == 6 * 4
+    sub = load_records(tmp_path / "out", "valid_seen", subgoals=True)
+    assert all(not r["error"] for r in sub), sub[0]["error"]
