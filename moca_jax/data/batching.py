@@ -122,17 +122,19 @@ class Collator:
 
     def __init__(self, *, time_buckets: Sequence[int] = (), lang_buckets: Sequence[int] = (),
                  mask_size: int = 0, frame_size: int = FRAME_SIZE,
-                 feature_shape: tuple[int, int, int] | None = None):
+                 feature_shape: tuple[int, int, int] | None = None, vocab_hash: str | None = None):
         self.time_buckets = tuple(time_buckets)
         self.lang_buckets = tuple(lang_buckets)
         self.mask_size = mask_size  # > 0: add gold `masks` at this size (for model.ocl=False)
         self.frame_size = frame_size
         self.feature_shape = feature_shape  # (h, w, C); None = taken from the first sample
+        self.vocab_hash = vocab_hash  # if given, records made with another vocabulary are an error
 
     @classmethod
-    def from_config(cls, cfg) -> "Collator":
+    def from_config(cls, cfg, vocab_hash: str | None = None) -> "Collator":
         return cls(time_buckets=cfg.data.time_buckets, lang_buckets=cfg.data.lang_buckets,
-                   mask_size=0 if cfg.model.ocl else cfg.model.mask_size, frame_size=cfg.env.frame_size)
+                   mask_size=0 if cfg.model.ocl else cfg.model.mask_size, frame_size=cfg.env.frame_size,
+                   vocab_hash=vocab_hash)
 
     def dims(self, samples: Sequence[Sample], batch_size: int) -> BatchDims:
         """The padded shape of the batch these samples make (no file is read)."""
@@ -164,7 +166,7 @@ class Collator:
         if self.mask_size:
             out["masks"] = np.zeros((B, T, self.mask_size, self.mask_size), bool)
         for i, (s, f) in enumerate(zip(samples, feats)):
-            num = load_pp(s.pp)["num"]
+            num = load_pp(s.pp, self.vocab_hash)["num"]
             goal = num["lang_goal"]
             instr = [w for sent in num["lang_instr"] for w in sent]
             n = len(num["action_low"])

@@ -171,13 +171,14 @@ def _stamp(vocab: WordVocab, options: PPOptions, source_digest: str) -> dict:
             "vocab_hash": vocab.hash, "options": asdict(options), "source_sha1": source_digest}
 
 
-def load_pp(path: str | os.PathLike, vocab: WordVocab | None = None) -> dict:
-    """Read a pp record; with `vocab`, one numericalised with another vocabulary is an error."""
+def load_pp(path: str | os.PathLike, vocab_hash: str | None = None) -> dict:
+    """Read a pp record; with `vocab_hash`, one numericalised with another vocabulary is an error."""
     rec = read_json(path, "pp record")
-    if not isinstance(rec, dict) or rec.get("stamp", {}).get("format") != PP_FORMAT:
-        raise DataError(f"{path}: not a pp record (expected format {PP_FORMAT!r}); rerun `python -m moca_jax.data preprocess`")
-    if vocab is not None and rec["stamp"]["vocab_hash"] != vocab.hash:
-        raise DataError(f"{path}: stamp.vocab_hash is {rec['stamp']['vocab_hash']}, expected {vocab.hash} "
+    if not isinstance(rec, dict) or not isinstance(rec.get("stamp"), dict) or rec["stamp"].get("format") != PP_FORMAT:
+        raise DataError(f"{path}: not a pp record (expected format {PP_FORMAT!r}); "
+                        "rerun `python -m moca_jax.data preprocess`")
+    if vocab_hash is not None and rec["stamp"].get("vocab_hash") != vocab_hash:
+        raise DataError(f"{path}: stamp.vocab_hash is {rec['stamp'].get('vocab_hash')}, expected {vocab_hash} "
                         "(numericalised with another vocabulary); rerun preprocessing")
     return rec
 

@@ -181,3 +181,10 @@ def test_prefetch_propagates_errors_and_stops_early():
     it = bt.prefetch(iter(range(1000)), 2)
     assert next(it) == 0
     it.close()  # the worker thread stops instead of running on
+
+
+def test_records_of_another_vocabulary_are_refused(index):
+    samples = bt.make_samples(index, ["orig"])[:1]
+    assert bt.Collator(vocab_hash=index.vocab_hash)(samples, 1)["sample_valid"].all()
+    with pytest.raises(DataError, match=r"ann_0\.json: stamp\.vocab_hash is \w+, expected 0000"):
+        bt.Collator(vocab_hash="0000")(samples, 1)
