@@ -13,6 +13,7 @@ object unchanged, so the next frame is pixel-identical (what obstruction evasion
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Iterator
 
@@ -21,7 +22,8 @@ import numpy as np
 
 from moca_jax import alfred_spec
 from moca_jax.env.render import DEFAULT_FOV, Renderer
-from moca_jax.env.scene import AgentPose, Scene, SceneError, agent_pose_from_alfred, scene_from_alfred
+from moca_jax.env.scene import (CAMERA_HEIGHT, GRID, HORIZONS, AgentPose, Scene, SceneError,
+                                agent_pose_from_alfred, footprint, scene_from_alfred)
 from moca_jax.env.tasks import Task, TaskError, goal_conditions_met, subgoal_satisfied
 from moca_jax.env.world import VISIBILITY_DISTANCE, World
 
@@ -197,6 +199,58 @@ class Env:
                 return self.observation(), StepInfo(False, err, object_id, action)
         r = w.apply(action, object_id)
         return self.observation(), StepInfo(r.success, r.error, r.object_id, action)
+
+    def teleport(self, pose: AgentPose) -> Observation:
+        """Put the agent at a pose (tests, planners); the pose must be on a navigable cell."""
+        w = self._require()
+        if not w.can_stand(pose.cell):
+            raise EnvError(f"teleport: cell {pose.cell} is not navigable")
+        w.agent = AgentPose(pose.cell[0] * GRID, pose.cell[1] * GRID, pose.rotation % 360, pose.horizon)
+        w._bump()
+        return self.observation()
+
+    def interaction_poses(self, object_id: str, *, max_renders: int = 24, min_pixels: int = 10) -> list[AgentPose]:
+        """Poses from which `object_id` is visible and in reach, best (most pixels) first.
+
+        Candidates are the navigable cells within reach, the rotation that faces the object and
+        the horizon nearest its direction (and its neighbours); at most `max_renders` are
+        rendered to confirm. The agent is put back where it was.
+        """
+        w = self._require()
+        o = w.obj(object_id)
+        saved = w.agent
+        x0, z0, x1, z1 = footprint(o)
+        cx, cy, cz = o.centre
+        cands = []
+        for i, j in w.scene.navigable_cells():
+            ax, az = i * GRID, j * GRID
+            dx = max(x0 - ax, 0.0, ax - x1)
+            dz = max(z0 - az, 0.0, az - z1)
+            d = math.hypot(dx, dz)
+            if d > self.reach - 0.05:
+                continue
+            yaw = math.degrees(math.atan2(cx - ax, cz - az)) % 360
+            rot = int(round(yaw / 90)) % 4 * 90
+            off = abs((yaw - rot + 180) % 360 - 180)
+            if off > 50:
+                continue
+            flat = max(math.hypot(cx - ax, cz - az), 0.05)
+            pitch = math.degrees(math.atan2(CAMERA_HEIGHT - cy, flat))
+            hor = int(min(HORIZONS, key=lambda h: abs(h - pitch)))
+            cands.append((abs(d - 0.6) + off / 90, AgentPose(ax, az, rot, hor)))
+        cands.sort(key=lambda t: t[0])
+        found = []
+        for _, pose in cands[:max_renders]:
+            w.agent = pose
+            w._bump()
+            obs = self.observation()
+            n = int((obs.instances == w.instance_of[object_id]).sum()) if object_id in w.instance_of else 0
+            if n >= min_pixels and w.is_visible(object_id):
+                found.append((n, pose))
+        w.agent = saved
+        w._bump()
+        self.observation()
+        return [p for _, p in sorted(found, key=lambda t: -t[0])]
 
     # -- task -------------------------------------------------------------------------------------
     def goal_conditions(self) -> tuple[int, int]:

@@ -749,8 +749,9 @@ class _Builder:
                 sx, sy, sz = c.size
                 if rng.random() < 0.5 and c.shape != "quad":
                     sx, sz = sz, sx
-                if r.cls.wall or r.object_type in ("HandTowelHolder", "TowelHolder"):
-                    sx, sz = max(sx, sz), min(sx, sz)
+                if r.cls.wall:  # hangs flat against the wall, like its holder
+                    long_x = r.size[0] >= r.size[2]
+                    sx, sz = (max(sx, sz), min(sx, sz)) if long_x else (min(sx, sz), max(sx, sz))
                 others = [o for o in self.objects if o.parent == r.object_id or o.support == r.object_id]
                 spot = find_place(r, (sx, sy, sz), others, rng=rng)
                 if spot is None:
@@ -762,33 +763,34 @@ class _Builder:
                 if r.object_type == "ToiletPaperHanger":
                     x, z = r.position[0], r.position[2]
                     y = r.position[1] - 0.04
+                yaw = colour_rng.choice(ROTATIONS)
                 obj = self.add(n, (x - sx / 2, z - sz / 2, x + sx / 2, z + sz / 2), y, sy,
-                               colour_rng.choice(ROTATIONS), parent=r.object_id, rng=colour_rng)
+                               r.facing if r.cls.wall else yaw, parent=r.object_id, rng=colour_rng)
                 if c.receptacle:
                     receps.append(obj)
                 break
 
-    # -- appearance ---------------------------------------------------------------------------
-    def appearance(self) -> Appearance:
-        rng = random.Random(_seed("appearance", self.scene_num))
-        unseen = is_unseen(self.scene_num)
-        fp = rng.choice(UNSEEN_FLOOR_PATTERNS if unseen else SEEN_FLOOR_PATTERNS)
-        wp = rng.choice(UNSEEN_WALL_PATTERNS if unseen else SEEN_WALL_PATTERNS)
-        floor = _random_colour(rng, s=(0.1, 0.5), v=(0.3, 0.75))
-        wall = _random_colour(rng, s=(0.05, 0.35), v=(0.6, 0.95))
-        az = rng.uniform(0, 2 * math.pi)
-        el = rng.uniform(0.6, 1.2)
-        ld = (math.cos(az) * math.cos(el), math.sin(el), math.sin(az) * math.cos(el))
-        warm = rng.uniform(-0.12, 0.12)
-        return Appearance(
-            floor_colour=floor, floor_colour2=_jitter(floor, rng, dh=0.02, ds=0.2, dv=0.3),
-            floor_pattern=fp, floor_scale=rng.choice((0.25, 0.5, 0.75)),
-            wall_colour=wall, wall_colour2=_jitter(wall, rng, dh=0.03, ds=0.3, dv=0.15),
-            wall_pattern=wp, wall_scale=rng.choice((0.2, 0.35, 0.5)),
-            ceiling_colour=_jitter((235, 235, 230), rng, dv=0.08),
-            light_dir=ld, ambient=rng.uniform(0.45, 0.65),
-            light_tint=(1.0 + warm, 1.0, 1.0 - warm),
-        )
+def scene_appearance(scene_num: int) -> Appearance:
+    """The room's look, a function of the scene number (unseen scenes use their own patterns)."""
+    rng = random.Random(_seed("appearance", scene_num))
+    unseen = is_unseen(scene_num)
+    fp = rng.choice(UNSEEN_FLOOR_PATTERNS if unseen else SEEN_FLOOR_PATTERNS)
+    wp = rng.choice(UNSEEN_WALL_PATTERNS if unseen else SEEN_WALL_PATTERNS)
+    floor = _random_colour(rng, s=(0.1, 0.5), v=(0.3, 0.75))
+    wall = _random_colour(rng, s=(0.05, 0.35), v=(0.6, 0.95))
+    az = rng.uniform(0, 2 * math.pi)
+    el = rng.uniform(0.6, 1.2)
+    ld = (math.cos(az) * math.cos(el), math.sin(el), math.sin(az) * math.cos(el))
+    warm = rng.uniform(-0.12, 0.12)
+    return Appearance(
+        floor_colour=floor, floor_colour2=_jitter(floor, rng, dh=0.02, ds=0.2, dv=0.3),
+        floor_pattern=fp, floor_scale=rng.choice((0.25, 0.5, 0.75)),
+        wall_colour=wall, wall_colour2=_jitter(wall, rng, dh=0.03, ds=0.3, dv=0.15),
+        wall_pattern=wp, wall_scale=rng.choice((0.2, 0.35, 0.5)),
+        ceiling_colour=_jitter((235, 235, 230), rng, dv=0.08),
+        light_dir=ld, ambient=rng.uniform(0.45, 0.65),
+        light_tint=(1.0 + warm, 1.0, 1.0 - warm),
+    )
 
 
 def generate_scene(scene_num: int, seed: int = 0) -> Scene:
@@ -803,7 +805,7 @@ def generate_scene(scene_num: int, seed: int = 0) -> Scene:
     nav = compute_navigable(b.W, b.D, b.blockers)
     objects = _drop_unreachable(b.objects, nav)
     scene = Scene(scene_num=int(scene_num), room_kind=kind, random_seed=int(seed), width=b.W, depth=b.D,
-                  wall_height=b.H, navigable=nav, objects=objects, appearance=b.appearance(),
+                  wall_height=b.H, navigable=nav, objects=objects, appearance=scene_appearance(b.scene_num),
                   start_pose=AgentPose(0.0, 0.0, 0, 30), structure=b.structure)
     cells = scene.navigable_cells()
     if not cells:
@@ -827,6 +829,50 @@ def _drop_unreachable(objects: list[SceneObject], nav: np.ndarray) -> list[Scene
         if (near or not o.cls.interactable) and (base is None or base in keep):
             keep[o.object_id] = o
     return list(keep.values())
+
+
+# ---------------------------------------------------------------------------------------------
+# hand-built scenes (tests, and loaders that know their objects)
+
+
+def new_object(cls: str, x: float, y: float, z: float, *, parent: str | None = None,
+               support: str | None = None, facing: int = 0, size=None, object_id: str | None = None,
+               **state) -> SceneObject:
+    """A SceneObject of catalogue class `cls` with its bottom centre at (x, y, z).
+
+    The size defaults to the class size (rotated for facing 90/270); the objectId to ALFRED's
+    format from the position; `state` sets flags (is_open=True, is_dirty=True, ...).
+    """
+    c = cat.get(cls)
+    sx, sy, sz = size or c.size
+    if size is None and facing % 180 == 90:
+        sx, sz = sz, sx
+    oid = object_id or format_object_id(cls, x, y, z)
+    name = f"{cls}_{_seed('name', oid) & 0xFFFFFFFF:08x}"
+    return SceneObject(object_id=oid, object_type=cls, name=name, position=(x, y, z), size=(sx, sy, sz),
+                       facing=facing, parent=parent, support=support, colour=c.colour, **state)
+
+
+def build_scene(objects: list[SceneObject], *, width: float = 4.0, depth: float = 4.0,
+                scene_num: int = 1, start: AgentPose | None = None, seed: int = 0) -> Scene:
+    """A Scene from a list of objects: navigable cells from the footprints of objects standing
+    on the floor (not wall-mounted, no parent or support), a plain appearance of the scene
+    number's kind."""
+    blockers = [footprint(o) for o in objects
+                if o.parent is None and o.support is None and not o.cls.wall and o.position[1] < 0.05]
+    start_cell = None
+    if start is not None:
+        start_cell = start.cell
+    nav = compute_navigable(width, depth, blockers, start_cell)
+    if start is None:
+        cells = np.argwhere(nav)
+        if not len(cells):
+            raise SceneError("build_scene: no navigable cell")
+        i, j = cells[len(cells) // 2]
+        start = AgentPose(float(i * GRID), float(j * GRID), 0, 30)
+    return Scene(scene_num=scene_num, room_kind=room_kind(scene_num), random_seed=seed, width=width,
+                 depth=depth, wall_height=2.6, navigable=nav, objects=list(objects),
+                 appearance=scene_appearance(scene_num), start_pose=start)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -967,5 +1013,5 @@ __all__ = [
     "ALL_SCENES", "SceneError", "is_unseen", "room_kind", "AgentPose", "SceneObject", "Appearance",
     "Scene", "format_object_id", "sliced_object_id", "surface", "find_place", "footprint",
     "compute_navigable", "generate_scene", "scene_to_alfred", "scene_from_alfred",
-    "agent_pose_from_alfred",
+    "agent_pose_from_alfred", "new_object", "build_scene",
 ]

@@ -201,7 +201,7 @@ def subgoal_satisfied(world: World, entry: dict, next_entry: dict | None = None,
                       min_reach_distance: int = MIN_REACH_DISTANCE) -> bool:
     """ALFRED's reward criterion for one `plan.high_pddl` entry on the current state.
 
-    GotoLocation: the next subgoal's target object is visible and the agent is within
+    GotoLocation: the next subgoal's target (a Put's receptacle) is visible and the agent is within
     `min_reach_distance` actions of the planned location (MOCA's criterion; with no next target,
     the distance alone). PickupObject: holding it. PutObject: it is in the receptacle. Heat /
     Cool / Clean: an object of the subgoal is in the heated / cooled / cleaned set. SliceObject:
@@ -215,7 +215,8 @@ def subgoal_satisfied(world: World, entry: dict, next_entry: dict | None = None,
     if action == "GotoLocation":
         near = pose_distance(world, pa.get("location", "")) < min_reach_distance
         nxt = (next_entry or {}).get("planner_action", {}) if isinstance(next_entry, dict) else {}
-        target = nxt.get("objectId")
+        # the place the next subgoal acts on: a Put's receptacle, otherwise its object
+        target = nxt.get("receptacleObjectId") or nxt.get("objectId")
         if target:
             return near and any(world.is_visible(k) for k in _objects_for(world, target))
         return near

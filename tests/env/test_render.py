@@ -1,0 +1,148 @@
+"""Renderer and Env frames: determinism, obstruction, hidden contents, instance ids, replay."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from moca_jax import alfred_spec
+from moca_jax.env import Env, ReplayError, generate_scene, iter_trajectory_frames, scene_to_alfred
+from moca_jax.env.scene import AgentPose
+from moca_jax.env.trajectory import rle_encode
+
+S = 96  # small frames keep these tests fast
+
+
+def start(num, seed=0, size=S):
+    env = Env(size)
+    env.reset_scene(generate_scene(num, seed))
+    return env
+
+
+def test_same_seed_same_frames_byte_for_byte():
+    frames = []
+    for _ in range(2):
+        env = start(12, 2)
+        seq = [env.observation()]
+        for a in ("RotateLeft_90", "MoveAhead_25", "LookDown_15", "RotateRight_90", "MoveAhead_25"):
+            seq.append(env.step(a)[0])
+        frames.append(seq)
+    for a, b in zip(*frames):
+        assert a.rgb.tobytes() == b.rgb.tobytes() and a.instances.tobytes() == b.instances.tobytes()
+    other = start(12, 3).observation()
+    assert other.rgb.dtype == np.uint8 and other.rgb.shape == (S, S, 3) and other.instances.dtype == np.int32
+
+
+def test_blocked_move_ahead_leaves_the_frame_pixel_identical():
+    env = start(305)
+    before = None
+    for _ in range(40):  # walk until something blocks
+        before = env.observation()
+        obs, info = env.step("MoveAhead_25")
+        if not info.success:
+            break
+    assert not info.success and "blocked" in info.error
+    assert np.array_equal(obs.rgb, before.rgb) and np.array_equal(obs.instances, before.instances)
+    obs2, info2 = env.step("MoveAhead_25")
+    assert not info2.success and np.array_equal(obs2.rgb, before.rgb)
+    obs3, _ = env.step("RotateLeft_90")
+    assert not np.array_equal(obs3.rgb, before.rgb)
+
+
+def test_instances_name_objects_and_classes():
+    env = start(2, 0, 160)
+    seen = set()
+    cells = env.scene.navigable_cells()
+    for k in range(0, len(cells), max(1, len(cells) // 12)):
+        i, j = cells[k]
+        obs = env.teleport(AgentPose(i * 0.25, j * 0.25, (k * 90) % 360, 30))
+        ids = set(np.unique(obs.instances)) - {0}
+        assert ids == set(obs.objects)
+        for iid, (oid, cls) in obs.objects.items():
+            assert env.world.instance_of[oid] == iid
+            assert cls in alfred_spec.CLASS_TO_ID and alfred_spec.class_label_from_object_id(oid) == cls
+            seen.add(cls)
+    assert len(seen) >= 8
+
+
+def test_closed_containers_hide_their_contents():
+    env = start(2, 0, 128)
+    w = env.world
+    fridge = next(k for k, o in w.objects.items() if o.object_type == "Fridge")
+    inside = w.contents(fridge)
+    assert inside
+    env.teleport(env.interaction_poses(fridge)[0])
+    obs = env.observation()
+    assert not set(inside) & {oid for oid, _ in obs.objects.values()}
+    obs, info = env.step_object("OpenObject", fridge)
+    assert info.success
+    # with the door open some content shows from one of the poses that see the fridge
+    shown = set()
+    for pose in env.interaction_poses(fridge, max_renders=12):
+        shown |= {oid for oid, _ in env.teleport(pose).objects.values()}
+    assert shown & set(inside)
+    env.step_object("CloseObject", fridge)
+    obs = env.observation()
+    assert not set(inside) & {oid for oid, _ in obs.objects.values()}
+
+
+def test_frame_size_and_appearance_vary():
+    env = start(2, 0, 64)
+    assert env.observation().rgb.shape == (64, 64, 3)
+    # the same class gets different colours in different scenes: colour is not a class key
+    colours = {generate_scene(n, 0).objects[0].colour for n in (1, 2, 3, 4)}
+    apples = {o.colour for n in (1, 2, 3, 4, 5) for o in generate_scene(n, 0).objects if o.object_type == "Apple"}
+    assert len(apples) > 3 and len(colours) > 1
+
+
+def test_lamp_light_changes_the_frame():
+    s = generate_scene(301, 0)
+    env = Env(S)
+    env.reset_scene(s)
+    lamp = next(o.object_id for o in s.objects if o.object_type in ("DeskLamp", "FloorLamp"))
+    poses = env.interaction_poses(lamp)
+    assert poses
+    before = env.teleport(poses[0]).rgb
+    obs, info = env.step_object("ToggleObjectOn", lamp)
+    assert info.success and obs.rgb.mean() > before.mean()
+    assert env.world.is_visible(lamp)
+
+
+def _replay_traj(env: Env):
+    """A small trajectory: from a pose that sees an apple, pick it up and walk off."""
+    w = env.world
+    apple = next(k for k in w.objects if k.startswith("Apple|") and not w.is_hidden(k))
+    pose = env.interaction_poses(apple)[0]
+    env.teleport(pose)
+    frames, lows = [env.observation()], []
+    for a in ("LookDown_15", "PickupObject", "RotateLeft_90", "MoveAhead_25", "LookUp_15"):
+        mask = frames[-1].mask_of(apple) if a == "PickupObject" else None
+        obs, info = env.step(a, mask)
+        assert info.success, info.error
+        args = {"mask": rle_encode(mask)} if mask is not None else {}
+        lows.append({"api_action": {"action": alfred_spec.API_ACTION[a]}, "high_idx": 0,
+                     "discrete_action": {"action": a, "args": args}})
+        frames.append(obs)
+    traj = {"task_id": "t", "task_type": "pick_and_place_simple",
+            "pddl_params": {"object_target": "Apple", "parent_target": "CounterTop", "mrecep_target": "",
+                            "toggle_target": "", "object_sliced": False},
+            "scene": scene_to_alfred(env.scene, pose), "plan": {"high_pddl": [], "low_actions": lows},
+            "sim": {"frame_size": env.frame_size}}
+    return traj, frames
+
+
+def test_iter_trajectory_frames_replays_the_same_frames():
+    env = start(2, 0)
+    traj, frames = _replay_traj(env)
+    replay = list(iter_trajectory_frames(traj, S))
+    assert len(replay) == len(traj["plan"]["low_actions"]) + 1
+    for a, b in zip(replay, frames):
+        assert np.array_equal(a.rgb, b.rgb)
+    # a different frame size rescales the masks
+    assert len(list(iter_trajectory_frames(traj, 64))) == len(frames)
+    # a trajectory that does not replay says which low action failed
+    bad = dict(traj, plan={"high_pddl": [], "low_actions": traj["plan"]["low_actions"][1:2]})
+    bad["plan"]["low_actions"] = [dict(bad["plan"]["low_actions"][0])]
+    bad["plan"]["low_actions"][0]["discrete_action"] = {"action": "PickupObject", "args": {"mask": [[0, 5]]}}
+    with pytest.raises(ReplayError, match=r"low_actions\[0\]"):
+        list(iter_trajectory_frames(bad, S))

@@ -1,0 +1,300 @@
+"""World rules: each action's preconditions and failure strings, ALFRED's hooks, va_interact,
+scenes (determinism, seen/unseen, ALFRED's scene dict)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from moca_jax import alfred_spec
+from moca_jax.env import (Env, EnvError, SEEN_SCENES, UNSEEN_SCENES, World, generate_scene, is_unseen,
+                          room_kind, scene_from_alfred, scene_to_alfred)
+from moca_jax.env import objects as cat
+from moca_jax.env.scene import AgentPose, SceneError, build_scene, new_object
+from moca_jax.env.world import BAD_MASK
+
+
+def kitchen_scene():
+    counter = new_object("CounterTop", 1.0, 0.0, 0.31, size=(2.0, 0.92, 0.62))
+    micro = new_object("Microwave", 0.5, 0.92, 0.25, support=counter.object_id)
+    fridge = new_object("Fridge", 3.5, 0.0, 0.4)
+    sink = new_object("Sink", 2.5, 0.0, 0.31, size=(0.75, 0.92, 0.62))
+    basin = new_object("SinkBasin", 2.5, 0.76, 0.35, size=(0.5, 0.16, 0.4), support=sink.object_id,
+                       object_id=sink.object_id + "|SinkBasin")
+    faucet = new_object("Faucet", 2.5, 0.92, 0.08, support=sink.object_id)
+    window = new_object("Window", 2.0, 1.2, 3.99, size=(1.0, 0.9, 0.02), facing=180)
+    t = counter.object_id
+    objs = [counter, micro, fridge, sink, basin, faucet, window,
+            new_object("Apple", 1.2, 0.92, 0.3, parent=t), new_object("Knife", 1.5, 0.92, 0.3, parent=t),
+            new_object("Mug", 1.75, 0.92, 0.35, parent=t, is_dirty=True),
+            new_object("Egg", 3.5, 0.98, 0.4, parent=fridge.object_id)]
+    return build_scene(objs, width=4.5, depth=4.0, scene_num=1, start=AgentPose(1.5, 1.25, 180, 30))
+
+
+def the(w, cls):
+    return next(k for k, o in w.objects.items() if o.object_type == cls)
+
+
+@pytest.fixture
+def env():
+    e = Env(120)  # small frames keep the test quick; geometry is resolution independent
+    e.reset_scene(kitchen_scene())
+    return e
+
+
+def face(env, cls):
+    """Teleport to the best pose seeing the object of this class."""
+    oid = the(env.world, cls)
+    poses = env.interaction_poses(oid)
+    assert poses, f"no pose sees {oid}"
+    env.teleport(poses[0])
+    return oid
+
+
+def act(env, action, oid=None):
+    return env.step_object(action, oid)[1]
+
+
+def test_navigation_and_camera_limits(env):
+    w = env.world
+    start = w.agent
+    assert act(env, "RotateLeft_90").success and w.agent.rotation == 90
+    assert act(env, "RotateRight_90").success and w.agent.rotation == 180
+    for _ in range(2):
+        assert act(env, "LookDown_15").success
+    assert w.agent.horizon == 60
+    info = act(env, "LookDown_15")
+    assert not info.success and "horizon" in info.error and w.agent.horizon == 60
+    for _ in range(6):
+        assert act(env, "LookUp_15").success
+    assert w.agent.horizon == -30 and not act(env, "LookUp_15").success
+    # walk into the counter: MoveAhead fails once blocked, and the pose does not change
+    for _ in range(10):
+        info = act(env, "MoveAhead_25")
+        if not info.success:
+            break
+    assert not info.success and "blocked" in info.error
+    assert w.agent.x == start.x
+
+
+def test_pickup_put_preconditions(env):
+    w = env.world
+    counter = the(w, "CounterTop")
+    apple = face(env, "Apple")
+    info = act(env, "PickupObject", counter)
+    assert not info.success and "not pickupable" in info.error
+    info = act(env, "PutObject", counter)
+    assert not info.success and "holds nothing" in info.error
+    assert act(env, "PickupObject", apple).success and w.held == apple and w.objects[apple].parent is None
+    mug = the(w, "Mug")
+    info = act(env, "PickupObject", mug)
+    assert not info.success and "already holds" in info.error
+    info = act(env, "PutObject", the(w, "Knife"))
+    assert not info.success and "not a receptacle" in info.error
+    fridge = face(env, "Fridge")
+    info = act(env, "PutObject", fridge)
+    assert not info.success and "closed" in info.error
+    assert act(env, "OpenObject", fridge).success
+    assert act(env, "PutObject", fridge).success and w.objects[apple].parent == fridge and w.held is None
+    # a Mug cannot go on a StoveBurner-like receptacle it is not allowed in: Mug in a Mug
+    assert act(env, "PickupObject", apple).success
+    face(env, "Mug")
+    info = act(env, "PutObject", the(w, "Mug"))
+    assert not info.success and "cannot be put in" in info.error
+
+
+def test_open_close_toggle_slice_preconditions(env):
+    w = env.world
+    apple = face(env, "Apple")
+    for action, target, words in [("OpenObject", apple, "cannot be opened"),
+                                  ("CloseObject", apple, "cannot be closed"),
+                                  ("ToggleObjectOn", apple, "cannot be toggled"),
+                                  ("SliceObject", the(w, "Mug"), "cannot be sliced"),
+                                  ("SliceObject", apple, "Knife or ButterKnife")]:
+        info = act(env, action, target)
+        assert not info.success and words in info.error, (action, info.error)
+    micro = face(env, "Microwave")
+    info = act(env, "CloseObject", micro)
+    assert not info.success and "already closed" in info.error
+    assert act(env, "OpenObject", micro).success
+    info = act(env, "OpenObject", micro)
+    assert not info.success and "already open" in info.error
+    info = act(env, "ToggleObjectOn", micro)
+    assert not info.success and "close" in info.error
+    assert act(env, "CloseObject", micro).success and act(env, "ToggleObjectOn", micro).success
+    info = act(env, "ToggleObjectOn", micro)
+    assert not info.success and "already on" in info.error
+    assert act(env, "ToggleObjectOff", micro).success
+    # slicing with a knife in hand: the apple becomes AppleSliced pieces with ALFRED's ids
+    knife = face(env, "Knife")
+    assert act(env, "PickupObject", knife).success
+    apple = face(env, "Apple")
+    n_before = len(w.objects)
+    assert act(env, "SliceObject", apple).success
+    assert apple not in w.objects
+    pieces = [k for k in w.objects if k.startswith(apple + "|AppleSliced_")]
+    assert len(pieces) == 3 and len(w.objects) == n_before + 2
+    assert {alfred_spec.class_label_from_object_id(p) for p in pieces} == {"AppleSliced"}
+    assert all(w.objects[p].parent == the(w, "CounterTop") for p in pieces)
+
+
+def test_out_of_reach_and_hidden_targets(env):
+    w = env.world
+    egg = the(w, "Egg")
+    fridge = face(env, "Fridge")
+    info = act(env, "PickupObject", egg)
+    assert not info.success and "closed receptacle" in info.error
+    assert act(env, "OpenObject", fridge).success
+    w.agent = AgentPose(0.5, 3.5, 90, 30)  # far corner
+    w._bump()
+    info = act(env, "CloseObject", fridge)
+    assert not info.success and "out of reach" in info.error
+
+
+def test_state_hooks(env):
+    w = env.world
+    apple, mug = the(w, "Apple"), the(w, "Mug")
+    # heated: inside a Microwave when it is toggled on
+    micro = face(env, "Microwave")
+    assert act(env, "OpenObject", micro).success
+    face(env, "Apple")
+    assert act(env, "PickupObject", apple).success
+    face(env, "Microwave")
+    assert act(env, "PutObject", micro).success
+    assert apple not in w.heated
+    assert act(env, "CloseObject", micro).success and act(env, "ToggleObjectOn", micro).success
+    assert apple in w.heated
+    # cooled: inside a Fridge when it is closed
+    assert act(env, "OpenObject", micro).success and act(env, "PickupObject", apple).success
+    fridge = face(env, "Fridge")
+    assert act(env, "OpenObject", fridge).success and act(env, "PutObject", fridge).success
+    assert apple not in w.cooled
+    assert act(env, "CloseObject", fridge).success
+    assert apple in w.cooled and the(w, "Egg") in w.cooled
+    # cleaned: in the SinkBasin when its Faucet is turned on; dirt comes off
+    face(env, "Mug")
+    assert act(env, "PickupObject", mug).success
+    basin = face(env, "SinkBasin")
+    assert act(env, "PutObject", basin).success and w.objects[mug].is_dirty
+    faucet = face(env, "Faucet")
+    assert act(env, "ToggleObjectOn", faucet).success
+    assert mug in w.cleaned and not w.objects[mug].is_dirty
+
+
+def test_alfred_state_reset_quirk_is_a_switch():
+    for quirk, expected in ((False, True), (True, False)):
+        w = World(kitchen_scene(), alfred_state_reset=quirk)
+        apple = the(w, "Apple")
+        w.heated.add(apple)
+        micro = the(w, "Microwave")
+        w._hooks("ToggleObjectOn", micro)  # an empty microwave is turned on
+        assert (apple in w.heated) is expected
+
+
+def test_target_from_mask_is_alfreds_iou_rule():
+    w = World(kitchen_scene())
+    apple, mug, counter, window = the(w, "Apple"), the(w, "Mug"), the(w, "CounterTop"), the(w, "Window")
+    inst = np.zeros((10, 10), np.int32)
+    inst[0:4, 0:4] = w.instance_of[apple]  # 16 px
+    inst[0:4, 4:10] = w.instance_of[counter]  # 24 px
+    inst[6:10, 0:10] = w.instance_of[window]  # 40 px, not interactable
+    m = np.zeros((10, 10), bool)
+    m[0:4, 2:6] = True  # 8 px apple, 8 px counter: IoU 8/16 vs 8/32 -> apple
+    assert w.target_from_mask(m, inst) == (apple, "")
+    m2 = np.zeros((10, 10), bool)
+    m2[0:4, 3:10] = True  # 4 apple, 24 counter: 4/28 vs 24/28 -> counter
+    assert w.target_from_mask(m2, inst)[0] == counter
+    w.held = apple  # the held object is never the target
+    assert w.target_from_mask(m, inst)[0] == counter
+    m3 = np.zeros((10, 10), bool)
+    m3[6:10] = True  # only the window: not interactable
+    assert w.target_from_mask(m3, inst) == (None, BAD_MASK)
+    assert w.target_from_mask(np.zeros((10, 10), bool), inst) == (None, BAD_MASK)
+    assert w.target_from_mask(np.zeros((5, 5), bool), inst)[0] is None
+    assert mug  # several instances of other classes do not matter
+
+
+def test_env_step_bad_input_is_a_failed_step(env):
+    obs, info = env.step("Jump", None)
+    assert not info.success and "unknown action" in info.error
+    obs, info = env.step("<<stop>>", None)
+    assert not info.success
+    obs, info = env.step("PickupObject", np.zeros((7, 7), bool))
+    assert not info.success and "mask" in info.error
+    obs, info = env.step("PickupObject", None)
+    assert not info.success and "mask" in info.error
+    obs, info = env.step("PickupObject", "not a mask")
+    assert not info.success
+    obs, info = env.step("PickupObject", np.zeros((120, 120), bool))
+    assert not info.success and info.error == BAD_MASK
+    # a mask over an object in view picks it up
+    apple = face(env, "Apple")
+    obs = env.observation()
+    obs, info = env.step("PickupObject", obs.mask_of(apple))
+    assert info.success and info.object_id == apple and env.world.held == apple
+
+
+def test_scene_generation_is_deterministic_and_numbered_like_alfred():
+    a, b = generate_scene(7, 3), generate_scene(7, 3)
+    assert [o.__dict__ for o in a.objects] == [o.__dict__ for o in b.objects]
+    assert (a.navigable == b.navigable).all() and a.start_pose == b.start_pose
+    c = generate_scene(7, 4)
+    fixtures = lambda s: [(o.object_id, o.box) for o in s.objects if o.cls.fixture]
+    assert fixtures(a) == fixtures(c)  # the floor plan is the scene number's
+    assert [o.object_id for o in a.objects if o.cls.pickupable] != [o.object_id for o in c.objects if o.cls.pickupable]
+    assert room_kind(5) == "kitchen" and room_kind(215) == "living_room"
+    assert room_kind(330) == "bedroom" and room_kind(401) == "bathroom"
+    with pytest.raises(SceneError, match="not an ALFRED floor plan"):
+        generate_scene(100)
+    assert set(UNSEEN_SCENES).isdisjoint(SEEN_SCENES) and is_unseen(10) and not is_unseen(11)
+    assert len(SEEN_SCENES) + len(UNSEEN_SCENES) == 120
+
+
+def test_unseen_scenes_look_new():
+    seen = {(generate_scene(n).appearance.floor_pattern, generate_scene(n).appearance.wall_pattern)
+            for n in (1, 2, 3, 201, 202, 301, 302, 401, 402, 405)}
+    for n in UNSEEN_SCENES:
+        ap = generate_scene(n).appearance
+        assert all(ap.floor_pattern != f and ap.wall_pattern != wpat for f, wpat in seen)
+
+
+@pytest.mark.parametrize("num", [3, 210, 312, 420])
+def test_generated_scenes_have_what_tasks_need(num):
+    s = generate_scene(num, 1)
+    types = {o.object_type for o in s.objects}
+    assert len(types & set(cat.PICKUPABLE)) >= 5
+    ids = [o.object_id for o in s.objects]
+    assert len(ids) == len(set(ids))
+    assert all(o.object_type in alfred_spec.CLASS_TO_ID for o in s.objects)
+    assert all(alfred_spec.class_label_from_object_id(o.object_id) == o.object_type for o in s.objects)
+    assert s.navigable[s.start_pose.cell]
+    if room_kind(num) == "kitchen":
+        assert {"Fridge", "Microwave", "SinkBasin", "Faucet", "Knife", "CounterTop"} <= types
+    if room_kind(num) in ("bedroom", "living_room"):
+        assert types & set(cat.LAMPS)
+
+
+def test_scene_dict_round_trip_rebuilds_the_exact_initial_state():
+    s = generate_scene(22, 5)
+    d = json.loads(json.dumps(scene_to_alfred(s, AgentPose(s.start_pose.x, s.start_pose.z, 90, 15))))
+    assert d["floor_plan"] == "FloorPlan22" and d["init_action"]["action"] == "TeleportFull"
+    r = scene_from_alfred(d)
+    assert [o.__dict__ for o in r.objects] == [o.__dict__ for o in s.objects]
+    assert r.start_pose == AgentPose(s.start_pose.x, s.start_pose.z, 90, 15)
+    # the poses decide: dropping an object from object_poses removes it, moving one re-parents it
+    d2 = json.loads(json.dumps(d))
+    gone = d2["object_poses"].pop(0)["objectName"]
+    r2 = scene_from_alfred(d2)
+    assert gone not in {o.name for o in r2.objects}
+    d2["object_poses"][0]["objectName"] = "Nothing_123"
+    with pytest.raises(SceneError, match=r"object_poses\[0\].*Nothing_123"):
+        scene_from_alfred(d2)
+    with pytest.raises(SceneError, match="random_seed"):
+        scene_from_alfred({k: v for k, v in d.items() if k != "random_seed"})
+    bad = dict(d, init_action=dict(d["init_action"], horizon=20))
+    with pytest.raises(SceneError, match="horizon"):
+        scene_from_alfred(bad)
+    with pytest.raises(EnvError, match="scene"):
+        Env(60).reset({"task_id": "x"})
