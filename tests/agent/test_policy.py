@@ -83,8 +83,8 @@ def test_lockstep_rows_equal_single_episodes_and_masked_rows_keep_state(setup):
     assert outs[0].action_logits.shape == (2, 15) and outs[0].class_logits.shape == (2, 119)
     assert outs[0].features.shape == (2, *FEAT)
 
+    alone = ModelPolicy(cfg, vocab, params, enc, rows=1)
     for row in (0, 1):
-        alone = ModelPolicy(cfg, vocab, params, enc, rows=1)
         alone.begin([eps[row]])
         for k in range(3):
             if not active[k][row]:
