@@ -24,6 +24,7 @@ BENCHMARKS: dict[str, str] = {
     "features": "frozen encoder and instance segmenter frames per second",
     "agent": "agent step latency (encoder + decoder + OCL)",
     "eval": "evaluation episodes per minute, 1 and N episodes in lockstep",
+    "data": "pp numericalisation (cold, cached), batch collation, distinct batch shapes per epoch",
 }
 
 
