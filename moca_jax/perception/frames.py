@@ -106,8 +106,10 @@ SYNTH_CLASSES = ("Apple", "Mug", "Fridge", "Cabinet", "Microwave", "Knife", "Bow
 
 
 def _class_colour(name: str) -> np.ndarray:
-    rng = np.random.default_rng(zlib.crc32(name.encode()))
-    return rng.integers(40, 230, 3)
+    """A saturated colour per class (backgrounds are grey), so small nets can learn the task."""
+    hue = zlib.crc32(name.encode()) % 180
+    hsv = np.array([[[hue, 220, 200]]], np.uint8)
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0].astype(np.int64)
 
 
 def synthetic_frame(rng: np.random.Generator, size: int = 64, n_objects: int = 4,
@@ -116,8 +118,8 @@ def synthetic_frame(rng: np.random.Generator, size: int = 64, n_objects: int = 4
     h = w = size
     rgb = np.empty((h, w, 3), np.uint8)
     horizon = int(rng.integers(h // 3, 2 * h // 3))
-    rgb[:horizon] = rng.integers(150, 200, 3)  # wall
-    rgb[horizon:] = rng.integers(60, 110, 3)  # floor
+    rgb[:horizon] = rng.integers(150, 200)  # grey wall
+    rgb[horizon:] = rng.integers(60, 110)  # grey floor
     instances = np.zeros((h, w), np.int32)
     objects = {}
     for k in range(1, n_objects + 1):
@@ -132,7 +134,7 @@ def synthetic_frame(rng: np.random.Generator, size: int = 64, n_objects: int = 4
         m = region.astype(bool)
         if m.sum() < 4:
             continue
-        rgb[m] = np.clip(_class_colour(name) + rng.integers(-15, 16, 3), 0, 255)
+        rgb[m] = np.clip(_class_colour(name) + rng.integers(-10, 11, 3), 0, 255)
         instances[m] = k
         objects[k] = (f"{name}|{k}|0|0", name)
     objects = {k: v for k, v in objects.items() if (instances == k).any()}  # fully occluded ones go

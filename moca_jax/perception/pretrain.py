@@ -1,0 +1,290 @@
+"""Default perception weights, learned from simulator frames of training scenes only.
+
+No ImageNet (or MOCA Mask R-CNN) weights can be downloaded here, so:
+
+- the frozen encoder's default weights come from pretraining ResNet-18 with a dense,
+  object-aware objective: for every cell of the output grid (7x7 at 224, 4x4 at 112), predict
+  the distribution of object classes under the cell (119 classes, background included), from
+  the instance frames; soft-target cross-entropy through a 1x1 head that is dropped afterwards.
+  Reported: cell accuracy (argmax = the cell's dominant class) on `valid_unseen` frames, overall
+  and over object cells (those whose dominant class is not background);
+- the segmenter's default weights come from `segmenter.train_segmenter` on the same frames.
+
+Both are cached under `<data.root>/perception/` by a key of the settings they depend on,
+resumable (`trainer.py`), and made on demand by `ensure_encoder(cfg)` / `ensure_segmenter(cfg)`.
+Real weights replace them through `perception.encoder_weights` (a torchvision state dict works)
+and `perception.segmenter_weights` or `eval.mask_generator='precomputed'`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import flax.linen as nn
+
+from moca_jax.alfred_spec import CLASSES
+from moca_jax.config import to_dict
+from moca_jax.data.schema import atomic_write_json
+from moca_jax.perception.convert import save_variables
+from moca_jax.perception.frames import Frame, class_map, sample_frames
+from moca_jax.perception.resnet import ResNet18, init_variables, normalize, output_grid
+
+N_CLASSES = len(CLASSES)
+UNSEEN_SPLIT = "valid_unseen"
+
+
+def _key(cfg, fields: tuple[str, ...]) -> str:
+    """Hash of the data the weights learn from and of the given perception fields."""
+    d = to_dict(cfg)
+    data = {k: d["data"][k] for k in ("root", "source", "sim_trajectories", "sim_seed", "train_split", "splits_file")}
+    data["frame_size"] = d["env"]["frame_size"]
+    sub = {"data": data, "perception": {k: d["perception"][k] for k in fields}}
+    return _hash(sub)
+
+
+def _hash(obj) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:12]
+
+
+ENCODER_FIELDS = ("image_size", "encoder_width", "pretrain_steps", "pretrain_batch_size", "pretrain_lr",
+                  "pretrain_max_frames", "frame_stride")
+SEGMENTER_FIELDS = ("segmenter_size", "segmenter_width", "segmenter_steps", "segmenter_batch_size",
+                    "segmenter_lr", "pretrain_max_frames", "frame_stride")
+
+
+def perception_dir(cfg) -> Path:
+    return Path(cfg.data.root) / "perception"
+
+
+def default_encoder_path(cfg) -> Path:
+    return perception_dir(cfg) / f"encoder-{_key(cfg, ENCODER_FIELDS)}.npz"
+
+
+def default_segmenter_path(cfg) -> Path:
+    return perception_dir(cfg) / f"segmenter-{_key(cfg, SEGMENTER_FIELDS)}.npz"
+
+
+# ----------------------------------------------------------------------------------------------
+# frames
+
+
+def collect(cfg, split: str, max_frames: int, *, frame_source=None, progress: bool = True) -> list[Frame]:
+    """Frames with instances from a split of `cfg.data.root` (kept at frame size)."""
+    from tqdm import tqdm
+
+    root = Path(cfg.data.root)
+    if cfg.data.source != "sim" and frame_source is None:
+        raise ValueError(f"data.source={cfg.data.source!r}: perception learns from simulator frames; "
+                         "set perception.encoder_weights / segmenter_weights to existing weights instead")
+    it = sample_frames(root, split, max_frames=max_frames, stride=cfg.perception.frame_stride,
+                       frame_size=cfg.env.frame_size, splits_file=cfg.data.splits_file, seed=cfg.data.sim_seed,
+                       frame_source=frame_source)
+    return list(tqdm(it, total=max_frames, desc=f"frames ({split})", unit="frame", disable=not progress))
+
+
+# ----------------------------------------------------------------------------------------------
+# encoder pretraining
+
+
+def cell_targets(frames: list[Frame], grid: int) -> np.ndarray:
+    """(N, grid, grid, 119) float32: the class distribution of the pixels under each cell."""
+    out = np.zeros((len(frames), grid, grid, N_CLASSES), np.float32)
+    for n, f in enumerate(frames):
+        cls = class_map(f.instances, f.objects)
+        h, w = cls.shape
+        ys = np.linspace(0, h, grid + 1).astype(int)
+        xs = np.linspace(0, w, grid + 1).astype(int)
+        for i in range(grid):
+            for j in range(grid):
+                block = cls[ys[i]:ys[i + 1], xs[j]:xs[j + 1]]
+                out[n, i, j] = np.bincount(block.ravel(), minlength=N_CLASSES) / max(block.size, 1)
+    return out
+
+
+def _resize_all(frames: list[Frame], size: int) -> np.ndarray:
+    return np.stack([f.rgb if f.rgb.shape[0] == size else
+                     cv2.resize(f.rgb, (size, size), interpolation=cv2.INTER_AREA if size < f.rgb.shape[0]
+                                else cv2.INTER_LINEAR) for f in frames])
+
+
+class PretrainNet(nn.Module):
+    width: int
+    train: bool = True
+
+    @nn.compact
+    def __call__(self, x):
+        feats = ResNet18(self.width, self.train, name="encoder")(x)
+        return nn.Dense(N_CLASSES, name="head")(feats)
+
+
+def _cell_metrics(logits, targets):
+    pred = jnp.argmax(logits, -1)
+    dom = jnp.argmax(targets, -1)
+    obj = dom != 0
+    return {"cell_acc": (pred == dom).mean(),
+            "object_cell_acc": ((pred == dom) & obj).sum() / jnp.maximum(obj.sum(), 1)}
+
+
+def pretrain_encoder(cfg, *, out: str | os.PathLike | None = None, frame_source=None, progress: bool = True,
+                     train_frames: list[Frame] | None = None, eval_frames: list[Frame] | None = None) -> Path:
+    """Pretrain (or resume) the encoder; writes the weights and a JSON report; returns the path."""
+    from moca_jax.perception.trainer import train_loop
+
+    p = cfg.perception
+    out = Path(out) if out else default_encoder_path(cfg)
+    size, grid = p.image_size, output_grid(p.image_size)
+    if train_frames is None:
+        train_frames = collect(cfg, cfg.data.train_split, p.pretrain_max_frames, frame_source=frame_source,
+                               progress=progress)
+    images, targets = _resize_all(train_frames, size), cell_targets(train_frames, grid)
+
+    model = PretrainNet(p.encoder_width, train=True)
+    enc_vars = init_variables(p.encoder_width, seed=cfg.train.seed)
+    head = nn.Dense(N_CLASSES).init(jax.random.PRNGKey(cfg.train.seed), jnp.zeros((1, 8 * p.encoder_width)))
+    params = {"encoder": enc_vars["params"], "head": head["params"]}
+    stats = {"encoder": enc_vars["batch_stats"]}
+    tx = optax.adam(p.pretrain_lr)
+
+    def loss_fn(params, stats, x, t):
+        logits, upd = model.apply({"params": params, "batch_stats": stats}, normalize(x), mutable=["batch_stats"])
+        loss = optax.softmax_cross_entropy(logits, t).mean()
+        return loss, (upd["batch_stats"], logits)
+
+    @jax.jit
+    def step(state, x, t):
+        params, stats, opt = state
+        (loss, (stats, logits)), g = jax.value_and_grad(loss_fn, has_aux=True)(params, stats, x, t)
+        upd, opt = tx.update(g, opt, params)
+        return (optax.apply_updates(params, upd), stats, opt), {"loss": loss, **_cell_metrics(logits, t)}
+
+    def sample(rng):
+        idx = rng.integers(len(images), size=p.pretrain_batch_size)
+        x, t = images[idx].copy(), targets[idx].copy()
+        flip = rng.random(len(idx)) < 0.5
+        x[flip], t[flip] = x[flip][:, :, ::-1], t[flip][:, :, ::-1]
+        return x, t
+
+    work = out.with_suffix(".work")
+    state = train_loop(work_dir=work, state=(params, stats, tx.init(params)), step_fn=step, sample=sample,
+                       steps=p.pretrain_steps, seed=cfg.train.seed, checkpoint_every=p.checkpoint_every,
+                       desc="pretrain encoder", progress=progress)
+    params, stats, _ = jax.device_get(state)
+    variables = {"params": params["encoder"], "batch_stats": stats["encoder"]}
+
+    # Accuracy on frames of unseen scenes, with the frozen (inference-mode) encoder.
+    report = {"train_frames": len(train_frames), "image_size": size, "grid": grid, "steps": p.pretrain_steps,
+              "batch_size": p.pretrain_batch_size}
+    if eval_frames is None and p.eval_max_frames > 0:
+        try:
+            eval_frames = collect(cfg, UNSEEN_SPLIT, p.eval_max_frames, frame_source=frame_source, progress=progress)
+        except Exception as e:  # no unseen split: report without it
+            report["unseen_error"] = str(e)
+    if eval_frames:
+        report.update({f"unseen_{k}": v for k, v in
+                       evaluate_encoder(variables, params["head"], p.encoder_width, eval_frames, size).items()})
+    save_variables(out, variables, {"width": p.encoder_width, "source": "simulator-pretrained",
+                                    "image_size": size, "report": report})
+    atomic_write_json(out.with_suffix(".json"), report, indent=1)
+    return out
+
+
+def evaluate_encoder(variables: dict, head_params: dict, width: int, frames: list[Frame], size: int,
+                     batch: int = 32) -> dict:
+    """Cell accuracy of the frozen encoder + head on frames; with the always-background baseline."""
+    model = PretrainNet(width, train=False)
+    grid = output_grid(size)
+    fn = jax.jit(lambda v, x: model.apply(v, normalize(x)))
+    v = {"params": {"encoder": variables["params"], "head": head_params},
+         "batch_stats": {"encoder": variables["batch_stats"]}}
+    images, targets = _resize_all(frames, size), cell_targets(frames, grid)
+    correct = obj_correct = obj = 0
+    for s in range(0, len(images), batch):
+        x = images[s:s + batch]
+        k = len(x)
+        if k < batch:
+            x = np.concatenate([x, np.zeros((batch - k, *x.shape[1:]), np.uint8)])
+        pred = np.argmax(np.asarray(fn(v, x))[:k], -1)
+        dom = np.argmax(targets[s:s + k], -1)
+        correct += (pred == dom).sum()
+        obj_correct += ((pred == dom) & (dom != 0)).sum()
+        obj += (dom != 0).sum()
+    cells = len(images) * grid * grid
+    dom_all = np.argmax(targets, -1)
+    return {"frames": len(frames), "cell_acc": float(correct / cells), "object_cell_acc": float(obj_correct / max(obj, 1)),
+            "background_baseline_acc": float((dom_all == 0).mean())}
+
+
+def ensure_encoder(cfg, *, progress: bool = True) -> Path:
+    """The encoder weights of `cfg`: `perception.encoder_weights` if set, else the pretrained
+    default (pretrained now if it is missing)."""
+    p = cfg.perception
+    if p.encoder_weights:
+        path = Path(p.encoder_weights)
+        if not path.is_file():
+            raise FileNotFoundError(f"perception.encoder_weights={p.encoder_weights!r} does not exist")
+        return path
+    path = default_encoder_path(cfg)
+    if path.is_file():
+        return path
+    return pretrain_encoder(cfg, out=path, progress=progress)
+
+
+# ----------------------------------------------------------------------------------------------
+# segmenter
+
+
+def train_default_segmenter(cfg, *, out: str | os.PathLike | None = None, frame_source=None, progress: bool = True,
+                            train_frames: list[Frame] | None = None, eval_frames: list[Frame] | None = None) -> Path:
+    from moca_jax.perception.segmenter import Segmenter, evaluate_detections, save_segmenter, train_segmenter
+
+    p = cfg.perception
+    out = Path(out) if out else default_segmenter_path(cfg)
+    if train_frames is None:
+        train_frames = collect(cfg, cfg.data.train_split, p.pretrain_max_frames, frame_source=frame_source,
+                               progress=progress)
+    params = train_segmenter(train_frames, size=p.segmenter_size, width=p.segmenter_width, steps=p.segmenter_steps,
+                             batch=p.segmenter_batch_size, lr=p.segmenter_lr, seed=cfg.train.seed,
+                             work_dir=out.with_suffix(".work"), checkpoint_every=p.checkpoint_every, progress=progress)
+    report = {"train_frames": len(train_frames), "size": p.segmenter_size, "width": p.segmenter_width,
+              "steps": p.segmenter_steps, "batch_size": p.segmenter_batch_size}
+    if eval_frames is None and p.eval_max_frames > 0:
+        try:
+            eval_frames = collect(cfg, UNSEEN_SPLIT, p.eval_max_frames, frame_source=frame_source, progress=progress)
+        except Exception as e:
+            report["unseen_error"] = str(e)
+    if eval_frames:
+        seg = Segmenter(params, size=p.segmenter_size, width=p.segmenter_width, min_pixels=p.segmenter_min_pixels,
+                        score_threshold=p.segmenter_score_threshold)
+        dets = [d for s in range(0, len(eval_frames), 32)
+                for d in seg.detect(np.stack([f.rgb for f in eval_frames[s:s + 32]]))]
+        report.update({f"unseen_{k}": v for k, v in evaluate_detections(eval_frames, dets).items()})
+    save_segmenter(out, params, {"size": p.segmenter_size, "width": p.segmenter_width, "report": report})
+    atomic_write_json(out.with_suffix(".json"), report, indent=1)
+    return out
+
+
+def ensure_segmenter(cfg, *, progress: bool = True) -> Path:
+    """`perception.segmenter_weights` if set, else the simulator-trained default (trained if missing)."""
+    p = cfg.perception
+    if p.segmenter_weights:
+        path = Path(p.segmenter_weights)
+        if not path.is_file():
+            raise FileNotFoundError(f"perception.segmenter_weights={p.segmenter_weights!r} does not exist")
+        return path
+    path = default_segmenter_path(cfg)
+    if path.is_file():
+        return path
+    return train_default_segmenter(cfg, out=path, progress=progress)
+
+
+__all__ = ["ensure_encoder", "ensure_segmenter", "pretrain_encoder", "train_default_segmenter", "evaluate_encoder",
+           "cell_targets", "collect", "default_encoder_path", "default_segmenter_path", "PretrainNet"]
