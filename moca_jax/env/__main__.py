@@ -1,0 +1,145 @@
+"""`python -m moca_jax.env {generate,replay,show}`: the simulator's dataset tools."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from moca_jax import alfred_spec as spec
+
+_EPILOG = """\
+Frames are not stored on disk: every trajectory is re-rendered deterministically from its
+traj_data.json (scene + actions), by `moca_jax.env.iter_trajectory_frames` or by `show`.
+A trajectory is a pure function of (split, index, --seed): a rerun after a crash writes only
+what is missing, and never leaves a half-written traj_data.json.
+
+examples:
+  python -m moca_jax.env generate --out data/sim --split train=200 --split valid_seen=40 --split valid_unseen=40 --seed 0
+  python -m moca_jax.env replay data/sim --split valid_unseen
+  python -m moca_jax.env show data/sim/valid_unseen/<task>/<trial> --out episode.gif
+"""
+
+
+def _split_arg(text: str) -> tuple[str, int]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--split {text!r}: expected NAME=COUNT, e.g. train=200")
+    name, count = text.split("=", 1)
+    from moca_jax.env.generate import SPLITS
+
+    if name not in SPLITS:
+        raise argparse.ArgumentTypeError(f"--split {text!r}: unknown split {name!r}, expected one of {', '.join(SPLITS)}")
+    try:
+        n = int(count)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--split {text!r}: COUNT must be an integer") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"--split {text!r}: COUNT must be >= 0")
+    return name, n
+
+
+def _cmd_generate(args) -> int:
+    from moca_jax.env.generate import generate_dataset
+
+    if not args.split:
+        print("generate: give at least one --split NAME=COUNT", file=sys.stderr)
+        return 2
+    counts = dict(args.split)
+    t0 = time.perf_counter()
+    out = generate_dataset(args.out, counts, seed=args.seed, workers=args.workers,
+                           frame_size=args.frame_size, progress=not args.quiet)
+    dt = time.perf_counter() - t0
+    total = sum(counts.values())
+    print(f"wrote {total} trajectories ({', '.join(f'{k}={v}' for k, v in counts.items())}) "
+          f"to {out} in {dt:.1f} s; split file {out / 'splits.json'}")
+    return 0
+
+
+def _cmd_replay(args) -> int:
+    from moca_jax.env.generate import replay_dataset
+
+    res = replay_dataset(args.root, args.split, frame_size=args.frame_size, progress=not args.quiet)
+    rows = [k for k in spec.TASK_TYPES if k in res] + ["all"]
+    w = max(len(r) for r in rows)
+    print(f"{'task type':<{w}}  episodes  success  goal-cond")
+    for k in rows:
+        r = res.get(k, {"episodes": 0, "success_rate": 0.0, "goal_condition_rate": 0.0})
+        print(f"{k:<{w}}  {r['episodes']:>8}  {100 * r['success_rate']:6.1f}%  {100 * r['goal_condition_rate']:8.1f}%")
+    failed = res.get("all", {}).get("failed", [])
+    for rel in failed:
+        print(f"FAILED {args.split}/{rel}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+    return 0 if not failed and res.get("all", {}).get("episodes", 0) > 0 else 1
+
+
+def _cmd_show(args) -> int:
+    from moca_jax.env.show import write_episode
+
+    path = write_episode(args.traj, args.out, frame_size=args.frame_size, annotation=args.ann,
+                         fps=args.fps, png_dir=args.png_dir)
+    print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m moca_jax.env", description=(
+        "The embedded household simulator's dataset tools: generate ALFRED-format expert "
+        "trajectories, replay them, and render an episode."), epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    g = sub.add_parser("generate", help="write expert trajectories in ALFRED's layout",
+                       epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Write DIR/<split>/<task>/<trial>/traj_data.json and DIR/splits.json "
+                                   "(oct21 format, one entry per annotation). train and valid_seen use the "
+                                   "seen scenes (valid_seen with new task instances), valid_unseen the "
+                                   "held-out scenes. Idempotent: a rerun finishes what is missing.")
+    g.add_argument("--out", required=True, type=Path, help="output root DIR")
+    g.add_argument("--split", action="append", type=_split_arg, default=[], metavar="NAME=COUNT",
+                   help="trajectories per split (repeatable): train=200, valid_seen=40, valid_unseen=40")
+    g.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    g.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    g.add_argument("--frame-size", type=int, default=spec.FRAME_SIZE,
+                   help="frame size the expert's masks are taken at (default ALFRED's 300)")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.set_defaults(fn=_cmd_generate)
+
+    r = sub.add_parser("replay", help="replay the experts and print success per task type",
+                       description="Replay every expert trajectory of a split in the simulator, from its "
+                                   "initial state with its own masks, and print success and goal-condition "
+                                   "rate per task type (100%% expected). Exit status 1 if any fails.")
+    r.add_argument("root", type=Path, help="dataset root DIR (with splits.json)")
+    r.add_argument("--split", default="valid_unseen", help="split to replay (default valid_unseen)")
+    r.add_argument("--frame-size", type=int, default=spec.FRAME_SIZE, help="render size (default 300)")
+    r.add_argument("--json", default="", help="also write the results to this JSON file")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(fn=_cmd_replay)
+
+    s = sub.add_parser("show", help="render one episode to a GIF with instructions and masks",
+                       description="Re-render a trajectory's episode and write it as an animated GIF "
+                                   "(self-written encoder), with the goal, the step instruction being "
+                                   "followed, the action, and the interaction masks drawn on the frames.")
+    s.add_argument("traj", type=Path, help="a trajectory folder DIR/<split>/<task>/<trial> (or its traj_data.json)")
+    s.add_argument("--out", required=True, type=Path, help="output .gif")
+    s.add_argument("--ann", type=int, default=0, help="which annotation's language to show (default 0)")
+    s.add_argument("--frame-size", type=int, default=spec.FRAME_SIZE, help="render size (default 300)")
+    s.add_argument("--fps", type=float, default=4.0, help="frames per second (default 4)")
+    s.add_argument("--png-dir", type=Path, default=None, help="also write every frame as PNG here")
+    s.set_defaults(fn=_cmd_show)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except (ValueError, FileNotFoundError) as e:  # user errors: one clear line, no traceback
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,247 @@
+"""The dataset generator: expert trajectories in ALFRED's layout, and their replay.
+
+`generate_dataset` writes `<out>/<split>/<task_dir>/<trial>/traj_data.json` and `<out>/splits.json`
+(ALFRED's oct21 format: one entry per annotation). Trajectory `index` of `split` is a pure
+function of `(split, index, seed)`: its scene, task, expert plan, language and trial id. So a
+rerun after a crash regenerates exactly the missing files and leaves the others alone; a file
+is written under a temporary name and renamed, so no half-written trajectory ever carries the
+final name (leftover `*.tmp*` files are ignored and replaced).
+
+Frames are not stored: the simulator re-renders them deterministically from the trajectory
+(`moca_jax.env.iter_trajectory_frames`), which keeps a dataset of 280 trajectories at a few MB.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import defaultdict
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from tqdm import tqdm
+
+from moca_jax import alfred_spec as spec
+from moca_jax.env import trajectory as trajlib
+
+SPLITS = ("train", "valid_seen", "valid_unseen")
+TRAJ_FILE = "traj_data.json"
+
+
+class GenerateError(ValueError):
+    """Bad generator input (an unknown split, a negative count, a corrupt output folder)."""
+
+
+def _write_json_atomic(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=1, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def make_trajectory(split: str, index: int, seed: int, frame_size: int = spec.FRAME_SIZE,
+                    env=None) -> tuple[str, dict]:
+    """Trajectory `index` of `split`: (relative folder `<task_dir>/<trial>`, traj dict)."""
+    from moca_jax.env import expert
+
+    traj = expert.expert_trajectory(split, index, seed, frame_size=frame_size, env=env)
+    return f"{traj['sim']['task_dir']}/{traj['task_id']}", traj
+
+
+def trial_name(split: str, index: int, seed: int) -> str:
+    """The trial folder name of trajectory `index` of `split` (known before planning it)."""
+    return trajlib.trial_id("sim", split, index, seed)
+
+
+def find_existing(out: Path, split: str, index: int, seed: int) -> str | None:
+    """`<task_dir>/<trial>` of a complete, valid trajectory already on disk, else None."""
+    trial = trial_name(split, index, seed)
+    for f in sorted((out / split).glob(f"*/{trial}/{TRAJ_FILE}")):
+        if _valid_existing(f):
+            return f"{f.parent.parent.name}/{trial}"
+    return None
+
+
+def _valid_existing(path: Path) -> bool:
+    """An existing trajectory counts as done only if it parses and passes the schema check."""
+    try:
+        trajlib.check_traj(json.loads(path.read_text()), str(path))
+        return True
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+def _job(args):
+    out_dir, split, index, seed, frame_size = args
+    # One Env per worker process, reused across its jobs (building it compiles nothing, but
+    # saves re-allocating the frame buffers).
+    global _WORKER_ENV
+    try:
+        env = _WORKER_ENV
+    except NameError:
+        env = None
+    from moca_jax.env import env as envlib
+
+    if env is None or env.frame_size != frame_size:
+        env = _WORKER_ENV = envlib.Env(frame_size=frame_size)
+    rel, traj = make_trajectory(split, index, seed, frame_size, env=env)
+    _write_json_atomic(Path(out_dir) / split / rel / TRAJ_FILE, traj)
+    return split, index, rel
+
+
+def _parse_counts(counts: dict[str, int]) -> dict[str, int]:
+    out = {}
+    for split, n in counts.items():
+        if split not in SPLITS:
+            raise GenerateError(f"unknown split {split!r}: expected one of {', '.join(SPLITS)}")
+        if not isinstance(n, int) or n < 0:
+            raise GenerateError(f"split {split!r}: trajectory count must be a non-negative integer, got {n!r}")
+        out[split] = n
+    return out
+
+
+def generate_dataset(out_dir, counts: dict[str, int], seed: int, workers: int = 1,
+                     frame_size: int = 300, progress: bool = True) -> Path:
+    """Write `counts[split]` expert trajectories per split under `out_dir`; returns `out_dir`.
+
+    Idempotent: existing valid trajectories are kept, missing or broken ones are (re)made.
+    `splits.json` lists every annotation of the requested trajectories.
+    """
+    out = Path(out_dir)
+    counts = _parse_counts(dict(counts))
+    if workers < 1:
+        raise GenerateError(f"workers must be >= 1, got {workers}")
+    out.mkdir(parents=True, exist_ok=True)
+    locations: dict[tuple[str, int], str] = {}
+    todo = []
+    for split, n in counts.items():
+        for i in range(n):
+            rel = find_existing(out, split, i, seed)
+            if rel is None:
+                todo.append((str(out), split, i, seed, frame_size))
+            else:
+                locations[split, i] = rel
+    bar = tqdm(total=sum(counts.values()), initial=sum(counts.values()) - len(todo),
+               desc="expert trajectories", unit="traj", disable=not progress)
+    with bar:
+        if workers == 1 or len(todo) <= 1:
+            for job in todo:
+                split, i, rel = _job(job)
+                locations[split, i] = rel
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                for split, i, rel in pool.map(_job, todo, chunksize=max(1, len(todo) // (8 * workers))):
+                    locations[split, i] = rel
+                    bar.update(1)
+    write_splits(out, counts, locations)
+    return out
+
+
+def write_splits(out: Path, counts: dict[str, int], locations: dict[tuple[str, int], str]) -> Path:
+    """`splits.json` in oct21 format; splits not generated now but listed before are kept."""
+    path = out / "splits.json"
+    splits: dict[str, list] = {}
+    if path.exists():
+        try:
+            splits = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            splits = {}  # a corrupt split file is rebuilt
+    for split, n in counts.items():
+        entries = []
+        for i in range(n):
+            rel = locations[split, i]
+            traj = json.loads((out / split / rel / TRAJ_FILE).read_text())
+            for r in range(len(traj["turk_annotations"]["anns"])):
+                entries.append({"repeat_idx": r, "task": rel})
+        splits[split] = entries
+    _write_json_atomic(path, splits)
+    return path
+
+
+# ----------------------------------------------------------------------------------------------
+# replay
+
+
+def iter_split_trajs(root, split: str):
+    """(relative folder, traj dict) of every trajectory of `split` listed in `<root>/splits.json`
+    (or, without one, found on disk), each once."""
+    root = Path(root)
+    path = root / "splits.json"
+    if path.exists():
+        splits = json.loads(path.read_text())
+        if split not in splits:
+            raise GenerateError(f"{path}: has no split {split!r} (it has {', '.join(splits)})")
+        rels = list(dict.fromkeys(e["task"] for e in splits[split]))
+    else:
+        if not (root / split).is_dir():
+            raise GenerateError(f"{root}: no splits.json and no {split}/ folder")
+        rels = sorted(str(p.parent.relative_to(root / split)) for p in (root / split).glob(f"*/*/{TRAJ_FILE}"))
+    for rel in rels:
+        f = root / split / rel / TRAJ_FILE
+        try:
+            traj = json.loads(f.read_text())
+        except FileNotFoundError:
+            raise GenerateError(f"{f}: listed in splits.json but missing (rerun generate)") from None
+        except json.JSONDecodeError as e:
+            raise GenerateError(f"{f}: not valid JSON ({e})") from None
+        yield rel, traj
+
+
+def replay_traj(env, traj: dict) -> dict:
+    """Replay a trajectory's expert low actions from its initial state, with its own masks."""
+    env.reset(traj)
+    size = env.frame_size
+    failures = []
+    for t, la in enumerate(traj["plan"]["low_actions"]):
+        action = la["discrete_action"]["action"]
+        mask = None
+        if spec.has_interaction(action):
+            # Masks are RLE over the frame the expert saw (ALFRED: 300x300; `sim.frame_size`).
+            stored = int(traj.get("sim", {}).get("frame_size", spec.FRAME_SIZE))
+            mask = trajlib.rle_decode(la["discrete_action"]["args"]["mask"], stored)
+            if size != stored:
+                mask = _resize_mask(mask, size)
+        _, info = env.step(action, mask)
+        if not info.success:
+            failures.append((t, action, info.error))
+    met, total = env.goal_conditions()
+    return {"success": bool(env.goal_satisfied()), "met": met, "total": total, "failures": failures,
+            "steps": len(traj["plan"]["low_actions"])}
+
+
+def _resize_mask(mask, size):
+    import cv2
+    import numpy as np
+
+    return cv2.resize(mask.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST).astype(bool)
+
+
+def replay_dataset(root, split: str, frame_size: int = spec.FRAME_SIZE, progress: bool = True) -> dict:
+    """Replay every expert of a split; {task_type: {episodes, success_rate, goal_condition_rate}}."""
+    from moca_jax.env import env as envlib
+
+    env = envlib.Env(frame_size=frame_size)
+    per = defaultdict(lambda: {"episodes": 0, "successes": 0, "met": 0, "total": 0, "failed": []})
+    for rel, traj in tqdm(list(iter_split_trajs(root, split)), desc=f"replay {split}", unit="traj",
+                          disable=not progress):
+        r = replay_traj(env, traj)
+        for key in ("all", traj["task_type"]):
+            p = per[key]
+            p["episodes"] += 1
+            p["successes"] += int(r["success"])
+            p["met"] += r["met"]
+            p["total"] += r["total"]
+            if not r["success"]:
+                p["failed"].append(rel)
+    out = {}
+    for key, p in per.items():
+        out[key] = {"episodes": p["episodes"], "success_rate": p["successes"] / max(p["episodes"], 1),
+                    "goal_condition_rate": p["met"] / max(p["total"], 1), "failed": p["failed"]}
+    return out
+
+
+__all__ = ["generate_dataset", "make_trajectory", "trial_name", "find_existing", "write_splits",
+           "iter_split_trajs", "replay_traj", "replay_dataset", "GenerateError", "SPLITS"]
