@@ -102,15 +102,20 @@ def _stats(args) -> int:
 
 
 def _preprocess(args) -> int:
-    from moca_jax.data.preprocess import PPOptions, preprocess_root
+    from moca_jax.data.preprocess import PPOptions, ensure_vocab, preprocess_root
     from moca_jax.data.schema import load_splits, resolve_splits_file
     from moca_jax.data.vocab import WordVocab
 
-    splits = args.splits
-    if not splits:
-        available = load_splits(resolve_splits_file(args.root, args.splits_file))
-        splits = [s for s in (args.train_split, "valid_seen", "valid_unseen") if s in available]
+    splits_path = resolve_splits_file(args.root, args.splits_file)
+    available = load_splits(splits_path)
+    splits = args.splits or [s for s in (args.train_split, "valid_seen", "valid_unseen") if s in available]
     vocab = WordVocab.load(args.vocab) if args.vocab else None
+    if vocab is None and args.vocab_from == "train" and not (args.root / args.train_split).is_dir():
+        # Only some splits extracted (e.g. valid_seen alone): a vocabulary of their own language
+        # lets them be checked; its recorded source makes a later run with train rebuild it.
+        print(f"note: {args.root / args.train_split} does not exist; building the vocabulary from "
+              f"{', '.join(splits)} instead of {args.train_split}", file=sys.stderr)
+        vocab = ensure_vocab(args.root, splits_path, available, splits, progress=not args.no_progress)
     t0 = time.perf_counter()
     res = preprocess_root(args.root, args.splits_file, splits, vocab, progress=not args.no_progress,
                           vocab_from=args.vocab_from, train_split=args.train_split,
@@ -142,6 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     except DataError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into `head`: stop quietly
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -328,6 +328,9 @@ class TrajRef:
         return self.dir / TRAJ_FILE
 
     def load(self) -> dict:
+        if not self.path.is_file():
+            raise DataError(f"{self.path}: trajectory file does not exist (listed in the split file as "
+                            f"{self.split}: {self.task!r})")
         traj = load_traj(self.path, test=True if is_test_split(self.split) else None)
         anns = traj["turk_annotations"]["anns"]
         for r in self.repeat_idxs:

@@ -9,6 +9,7 @@ import pytest
 
 from moca_jax.data import preprocess as pp
 from moca_jax.data.__main__ import main
+from moca_jax.data.schema import DataError
 from moca_jax.data.stats import root_stats
 
 from tests.data.synth import make_traj, random_segments, write_root
@@ -77,3 +78,18 @@ def test_errors_and_help(tmp_path, capsys):
             main([*command, "--help"])
         assert e.value.code == 0
     assert "split file" in capsys.readouterr().out
+
+
+def test_preprocess_cli_without_train_files_builds_the_vocab_from_the_split(tmp_path, capsys):
+    rng = np.random.default_rng(4)
+    root = write_root(tmp_path / "part", {"train": [make_traj(random_segments(rng))],
+                                          "valid_seen": [make_traj(random_segments(rng), seed=1)]})
+    import shutil
+    shutil.rmtree(root / "train")  # as when only valid_seen was extracted
+    assert main(["preprocess", "--root", str(root), "--split", "valid_seen", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert "building the vocabulary from valid_seen instead of train" in captured.err
+    assert "valid_seen: 1 annotations numericalised" in captured.out
+    # The library entry point stays strict: a vocabulary from 'train' needs the train files.
+    with pytest.raises(DataError, match=r"train/.*traj_data\.json: trajectory file does not exist \(listed in the split file as train: "):
+        pp.preprocess_root(root, None, ["valid_seen"], progress=False)
