@@ -1,0 +1,133 @@
+"""Train-step benchmark: a full jitted step (forward, loss, backward, Adam) on MOCA's shapes.
+
+Shapes: T = 51 steps (ALFRED's mean trajectory length incl. stop), 10 goal tokens, 50 instruction
+tokens, 7x7x512 frames, a 2,360-word vocabulary (overridable). Also the agent's decoder-step
+latency (one frame, B = 1, jitted `decode_step`).
+
+Memory: the process's peak resident set (resource.getrusage ru_maxrss), read after each config's
+measurements; it is a high-water mark of the whole process, so it only grows from row to row.
+Reference (MOCA's PyTorch code, same 2-core CPU, 2 threads): 1,680 ms/step at batch 4,
+2,562 ms at batch 16, peak 1.16 GB, 3.0 ms per decoder step.
+"""
+
+from __future__ import annotations
+
+import resource
+import statistics
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from moca_jax.config import load_config
+from moca_jax.models import build_model, count_params
+from moca_jax.models.fake_batch import random_batch
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIGS = ("configs/paper.py", "configs/quick.py")
+DEFAULT_BATCHES = (4, 16)
+PYTORCH_MS = {4: 1680.0, 16: 2562.0}
+
+
+def add_arguments(parser):
+    g = parser.add_argument_group("train benchmark")
+    g.add_argument("--train-steps", type=int, default=51, help="trajectory length T (default 51)")
+    g.add_argument("--train-goal-len", type=int, default=10, help="goal tokens (default 10)")
+    g.add_argument("--train-instr-len", type=int, default=50, help="instruction tokens (default 50)")
+    g.add_argument("--train-vocab", type=int, default=2360, help="word vocabulary size (default 2360)")
+    g.add_argument("--train-grid", type=int, default=7, help="feature grid h = w (default 7)")
+    g.add_argument("--train-set", action="append", default=[],
+                   help="config override key=value applied to every config (repeatable)")
+    g.add_argument("--train-plain-grads", action="store_true",
+                   help="differentiate the plain scan (no deferred weight gradients), for comparison")
+    g.add_argument("--train-no-decode", action="store_true", help="skip the decoder-step latency")
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+
+
+def _time(fn, repeats: int, warmup: int) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
+def _bench_config(path: str, batch: int, args) -> dict:
+    from moca_jax.training.step import TrainState, init_params, make_optimizer, make_train_step
+
+    cfg = load_config(path if Path(path).is_file() else REPO / path, args.train_set)
+    vocab = args.train_vocab
+    b = random_batch(0, B=batch, T=args.train_steps, Lg=args.train_goal_len,
+                     Li=args.train_instr_len, vocab_size=vocab, hw=args.train_grid, C=512,
+                     mask_size=None if cfg.model.ocl else cfg.model.mask_size,
+                     lengths=[args.train_steps] * batch, goal_len=[args.train_goal_len] * batch,
+                     instr_len=[args.train_instr_len] * batch)
+    model = build_model(cfg.model, vocab, train=True)
+    params = init_params(model, b, cfg.train.seed)
+    tx = make_optimizer(cfg.train, 1000)
+    state = TrainState.create(params, tx)
+    step = jax.jit(make_train_step(model, tx, cfg, deferred_grads=not args.train_plain_grads),
+                   donate_argnums=0)
+    rng = jax.random.key(0)
+    b = jax.device_put(b)
+    t0 = time.perf_counter()
+    compiled = step.lower(state, b, rng).compile()
+    compile_s = time.perf_counter() - t0
+
+    holder = [state]
+
+    def run():
+        s, m = compiled(holder[0], b, rng)
+        jax.block_until_ready(m["loss"])
+        holder[0] = s
+
+    ms = _time(run, args.repeats, args.warmup)
+    row = {"config": Path(path).stem, "batch": batch, "T": args.train_steps,
+           "grads": "plain" if args.train_plain_grads else "deferred",
+           "params_M": count_params(params) / 1e6, "step_ms": ms, "compile_s": compile_s}
+    if batch in PYTORCH_MS and Path(path).stem == "paper":
+        row["speedup_vs_torch"] = PYTORCH_MS[batch] / ms
+    if not args.train_no_decode:
+        row["decode_step_ms"] = _decode_latency(cfg, holder[0].params, b, vocab, args)
+    row["peak_rss_MB"] = _peak_rss_mb()
+    return row
+
+
+def _decode_latency(cfg, params, batch, vocab, args) -> float:
+    model = build_model(cfg.model, vocab, train=False)
+    one = jax.tree_util.tree_map(lambda x: x[:1], batch)
+    enc = jax.jit(lambda p, b: model.apply({"params": p}, b, method=model.encode))(params, one)
+    step = jax.jit(lambda p, e, c, f, a: model.apply({"params": p}, e, c, f, a,
+                                                     method=model.decode_step))
+    frame = one["frames"][:, 0]
+    prev = jnp.full((1,), -1, jnp.int32)
+    holder = [enc["carry"]]
+
+    def run():
+        carry, out = step(params, enc, holder[0], frame, prev)
+        jax.block_until_ready(out["action_logits"])
+        holder[0] = carry
+
+    return _time(run, max(args.repeats, 20) * 5, max(args.warmup, 3))
+
+
+def run(args) -> list[dict]:
+    configs = args.config or list(DEFAULT_CONFIGS)
+    batches = args.batch or list(DEFAULT_BATCHES)
+    print(f"jax {jax.__version__} on {jax.devices()[0].platform}; "
+          f"T={args.train_steps}, goal={args.train_goal_len}, instr={args.train_instr_len} tokens, "
+          f"{args.train_grid}x{args.train_grid}x512 frames, vocab {args.train_vocab}")
+    rows = []
+    for path in configs:
+        for batch in batches:
+            rows.append(_bench_config(path, batch, args))
+            print("  ", rows[-1], flush=True)
+    return rows

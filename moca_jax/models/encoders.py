@@ -1,0 +1,40 @@
+"""The BiLSTM language encoder of each stream, with packed-sequence semantics."""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from moca_jax.models.attention import SelfAttnPool
+from moca_jax.models.layers import InputProjection, RecurrentCell
+
+
+class LanguageEncoder(nn.Module):
+    """nn.LSTM(demb, dhid, bidirectional) over packed tokens + SelfAttn pooling (facts §1.3).
+
+    The backward direction starts at each sequence's own last token (`seq_lengths` with
+    `reverse=True, keep_order=True`), so a sequence's outputs do not depend on how far it is
+    padded; outputs at padded positions are 0, as `pad_packed_sequence` leaves them.
+    Returns (enc (B, L, 2*dhid), pooled (B, 2*dhid)).
+    """
+
+    dhid: int
+    torch_init: bool = True
+    mask_padding: bool = False
+
+    @nn.compact
+    def __call__(self, emb_BLE, lengths_B):
+        L = emb_BLE.shape[1]
+        valid_BL = jnp.arange(L)[None, :] < lengths_B[:, None]
+        outs = []
+        for name, reverse in (("fwd", False), ("bwd", True)):
+            # All tokens' input projections in one matmul; only h @ W_hh runs inside the scan.
+            z = InputProjection(self.dhid, self.torch_init, name=f"{name}_in")(emb_BLE)
+            rnn = nn.RNN(RecurrentCell(self.dhid, self.torch_init, name=f"{name}_hh"), reverse=reverse,
+                         keep_order=True, name=name)
+            outs.append(rnn(z, seq_lengths=lengths_B))
+        enc = jnp.concatenate(outs, axis=-1) * valid_BL[..., None]
+        pooled = SelfAttnPool(self.torch_init, name="pool")(
+            enc, valid_BL if self.mask_padding else None)
+        return enc, pooled, valid_BL

@@ -1,0 +1,188 @@
+"""Building blocks: PyTorch-default initialisers, Dense/Embed/conv factories, fused LSTM cells.
+
+MOCA trains from PyTorch's default initialisation (facts §1.8). With `torch_init=True` every layer
+here draws its parameters the way the corresponding torch layer would; with `torch_init=False`
+Flax's own defaults are used (a named departure).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+def torch_uniform(bound: float):
+    """U(-bound, bound), whatever the shape."""
+
+    def init(key, shape, dtype=jnp.float32):
+        return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+    return init
+
+
+def torch_summed_biases(bound: float):
+    """torch's LSTM has two biases (b_ih + b_hh), each U(+-bound); one Flax bias is their sum."""
+
+    def init(key, shape, dtype=jnp.float32):
+        k1, k2 = jax.random.split(key)
+        return (jax.random.uniform(k1, shape, dtype, -bound, bound)
+                + jax.random.uniform(k2, shape, dtype, -bound, bound))
+
+    return init
+
+
+def deferred_matmul(module: nn.Module, x: jax.Array, kernel: jax.Array, deferred: bool,
+                    name: str = "kernel") -> jax.Array:
+    """x @ kernel; with `deferred`, the kernel's gradient is left to the caller (see
+    `moca_jax.models.deferred`): the matmul sees stop_gradient(kernel), its input is sown into
+    'tap_inputs' and its output gets a zero 'taps' perturbation whose gradient is d loss/d y.
+
+    Inside a scan over T steps this turns T rank-B weight-gradient accumulations (each reading
+    and writing the whole kernel) into one (T*B)-row matmul after the scan.
+    """
+    if not deferred:
+        return x @ kernel
+    module.sow("tap_inputs", name + "_tap", x)
+    return module.perturb(name + "_tap", x @ jax.lax.stop_gradient(kernel), collection="taps")
+
+
+class Linear(nn.Module):
+    """torch.nn.Linear: kaiming_uniform(a=sqrt 5) weight and its bias rule, which both reduce to
+    U(+-1/sqrt(fan_in)); fan_in is read from the input. Flax's Dense defaults otherwise."""
+
+    features: int
+    torch_init: bool = True
+    use_bias: bool = True
+    deferred: bool = False  # see deferred_matmul
+
+    @nn.compact
+    def __call__(self, x):
+        fan_in = x.shape[-1]
+        if self.torch_init:
+            bound = 1.0 / math.sqrt(fan_in)
+            k_init, b_init = torch_uniform(bound), torch_uniform(bound)
+        else:
+            k_init, b_init = nn.initializers.lecun_normal(), nn.initializers.zeros
+        kernel = self.param("kernel", k_init, (fan_in, self.features))
+        y = deferred_matmul(self, x, kernel, self.deferred)
+        if self.use_bias:
+            y = y + self.param("bias", b_init, (self.features,))
+        return y
+
+
+class Conv(nn.Module):
+    """Channels-last torch Conv2d / ConvTranspose2d with torch's initialisation.
+
+    torch computes fan_in from its weight: in*k*k for Conv2d, out*k*k for ConvTranspose2d (whose
+    weight is stored (in, out, k, k)).
+    """
+
+    features: int
+    kernel: int
+    torch_init: bool = True
+    transpose: bool = False
+    stride: int = 1
+    padding: Any = "SAME"
+
+    @nn.compact
+    def __call__(self, x):
+        cls = nn.ConvTranspose if self.transpose else nn.Conv
+        kwargs = dict(features=self.features, kernel_size=(self.kernel, self.kernel),
+                      strides=(self.stride, self.stride), padding=self.padding, name="conv")
+        if self.torch_init:
+            fan_in = (self.features if self.transpose else x.shape[-1]) * self.kernel ** 2
+            bound = 1.0 / math.sqrt(fan_in)
+            kwargs.update(kernel_init=torch_uniform(bound), bias_init=torch_uniform(bound))
+        return cls(**kwargs)(x)
+
+
+def embed(num: int, features: int, torch_init: bool, name: str | None = None) -> nn.Embed:
+    """torch.nn.Embedding draws N(0, 1); Flax's default has std 1/sqrt(features)."""
+    if torch_init:
+        return nn.Embed(num, features, embedding_init=nn.initializers.normal(1.0), name=name)
+    return nn.Embed(num, features, name=name)
+
+
+def lstm_gates(z: jax.Array, c: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """One LSTM update from the pre-activations z = [i, f, g, o] (torch's gate order)."""
+    i, f, g, o = jnp.split(z, 4, axis=-1)
+    c = jax.nn.sigmoid(f) * c + jax.nn.sigmoid(i) * jnp.tanh(g)
+    h = jax.nn.sigmoid(o) * jnp.tanh(c)
+    return h, c
+
+
+class FusedLSTMCell(nn.Module):
+    """torch.nn.LSTMCell(in, hidden) as ONE matmul: [x; h] @ W + b with W (in+hidden, 4*hidden).
+
+    Same parameter count as torch's W_ih, W_hh, minus one of its two (redundant) biases, which
+    are summed into one at initialisation.
+    """
+
+    hidden: int
+    torch_init: bool = True
+    deferred: bool = False  # see deferred_matmul
+
+    @nn.compact
+    def __call__(self, carry, x):
+        h, c = carry
+        fan = x.shape[-1] + self.hidden
+        if self.torch_init:
+            bound = 1.0 / math.sqrt(self.hidden)
+            k_init, b_init = torch_uniform(bound), torch_summed_biases(bound)
+        else:
+            k_init, b_init = nn.initializers.lecun_normal(), nn.initializers.zeros
+        kernel = self.param("kernel", k_init, (fan, 4 * self.hidden))
+        bias = self.param("bias", b_init, (4 * self.hidden,))
+        z = deferred_matmul(self, jnp.concatenate([x, h], axis=-1), kernel, self.deferred) + bias
+        return lstm_gates(z, c)
+
+
+class RecurrentCell(nn.RNNCellBase):
+    """The recurrent half of an LSTM for `nn.RNN`: its input is already x @ W_ih + b.
+
+    The encoders project every token at once outside the scan (one big matmul instead of L
+    small ones); only h @ W_hh stays inside.
+    """
+
+    hidden: int
+    torch_init: bool = True
+
+    @nn.compact
+    def __call__(self, carry, z_x):
+        h, c = carry
+        if self.torch_init:
+            k_init = torch_uniform(1.0 / math.sqrt(self.hidden))
+        else:
+            k_init = nn.initializers.orthogonal()
+        w_hh = self.param("recurrent_kernel", k_init, (self.hidden, 4 * self.hidden))
+        h, c = lstm_gates(z_x + h @ w_hh, c)
+        return (h, c), h
+
+    @nn.nowrap
+    def initialize_carry(self, rng, input_shape):
+        zeros = jnp.zeros(input_shape[:-1] + (self.hidden,), jnp.float32)
+        return zeros, zeros
+
+    @property
+    def num_feature_axes(self) -> int:
+        return 1
+
+
+class InputProjection(nn.Module):
+    """x @ W_ih + (b_ih + b_hh) of a torch LSTM direction, for all positions at once."""
+
+    hidden: int
+    torch_init: bool = True
+
+    @nn.compact
+    def __call__(self, x):
+        if self.torch_init:
+            bound = 1.0 / math.sqrt(self.hidden)
+            k_init, b_init = torch_uniform(bound), torch_summed_biases(bound)
+        else:
+            k_init, b_init = nn.initializers.lecun_normal(), nn.initializers.zeros
+        return nn.Dense(4 * self.hidden, kernel_init=k_init, bias_init=b_init, name="input")(x)

@@ -1,0 +1,259 @@
+"""MOCA: two-stream (IPM + APM) language-guided policy, one Flax module for training and acting.
+
+Training: `model.apply(variables, batch)` encodes the language once and scans the decoder cell
+over the T steps of the batch (`nn.scan`, params broadcast, a fresh dropout key per step).
+Acting: `encode` once per episode, then `decode_step` per frame with an explicit carry; the same
+cell, the same parameters.
+
+Everything that does not feed back into the recurrence is kept OUT of the scan and computed
+once on the stacked (B, T, ...) tensors: the language key projections, the frame dropout, the
+ALFRED visual encoder (`df=false`), the class head, the mask decoder and the progress/subgoal
+heads. Only what the recurrence needs at step t stays inside: attention query, dynamic filters,
+the LSTM cells and the action head (its argmax is the next input).
+
+Ablations (see `moca_jax.config.ModelConfig`): `fpp=false` one stream over goal_instr that
+predicts both action and class; `ocl=false` ALFRED's mask decoder instead of the class head;
+`df=false` ALFRED's visual encoder and concatenation instead of dynamic filters; `use_vision`,
+`ipm_lang`, `apm_lang`; `teacher_forcing`, `mask_padding`, `torch_init`.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from moca_jax.config import ModelConfig
+from moca_jax.models.alfred_modules import MaskDecoder, VisualEncoder
+from moca_jax.models.attention import attend
+from moca_jax.models.dynamic_filters import DynamicFilters
+from moca_jax.models.encoders import LanguageEncoder
+from moca_jax.models.layers import FusedLSTMCell, Linear, embed, torch_uniform
+
+LANG_KEYS = {"goal": ("goal", "goal_len"), "instr": ("instr", "instr_len"),
+             "goal_instr": ("goal_instr", "goal_instr_len")}
+
+
+def stream_names(cfg: ModelConfig) -> tuple[str, ...]:
+    """'ipm' (perception: class) and 'apm' (policy: action), or one 'joint' stream (fpp=false)."""
+    return ("ipm", "apm") if cfg.fpp else ("joint",)
+
+
+def stream_language(cfg: ModelConfig, stream: str) -> str:
+    """Which language a stream reads: 'goal', 'instr', 'goal_instr' or 'none' (zeroed)."""
+    if stream == "ipm":
+        return cfg.ipm_lang
+    if stream == "apm":
+        return cfg.apm_lang
+    # One stream reads goal + instructions (ALFRED's baseline input) unless all language is off.
+    return "none" if cfg.ipm_lang == cfg.apm_lang == "none" else "goal_instr"
+
+
+def _tokens_for(cfg: ModelConfig, stream: str) -> str:
+    lang = stream_language(cfg, stream)
+    if lang != "none":
+        return lang
+    # 'none': the stream's usual tokens give the shapes, their encoding is zeroed.
+    return {"ipm": "goal", "apm": "instr", "joint": "goal_instr"}[stream]
+
+
+def visual_size(cfg: ModelConfig, h: int, w: int) -> int:
+    """The decoder's visual input size: h*w*n_df (MOCA's dframe = 147 for 7x7 and 3 filters)."""
+    return h * w * cfg.n_df
+
+
+class DecoderCell(nn.Module):
+    """One decoder step of every stream (facts §1.4) plus the tied action embedding and `go`."""
+
+    cfg: ModelConfig
+    train: bool = True
+    deferred: bool = False  # defer in-scan weight gradients (moca_jax.models.deferred)
+
+    def setup(self):
+        c = self.cfg
+        ti, dfr = c.torch_init, self.deferred
+        self.streams = stream_names(c)
+        self.action_emb = embed(c.n_actions, c.demb, ti, name="action_emb")
+        self.go = self.param("go", torch_uniform(0.1), (c.demb,))
+        # One ScaledDotAttn query projection and one DynamicConvLayer, shared by the streams.
+        self.attn_query = Linear(c.attn_dim, ti, deferred=dfr, name="attn_query")
+        if c.df:
+            self.dyn_filters = DynamicFilters(c.n_df, c.df_kernel, ti, deferred=dfr,
+                                              name="dyn_filters")
+        self.lstm = {s: FusedLSTMCell(2 * c.dhid, ti, deferred=dfr, name=f"lstm_{s}")
+                     for s in self.streams}
+        self.actor = Linear(c.demb, ti, deferred=dfr, name="actor")
+        self.input_drop = nn.Dropout(c.input_dropout)
+        self.hstate_drop = nn.Dropout(c.hstate_dropout)
+        self.actor_drop = nn.Dropout(c.actor_dropout)
+
+    def embed_actions(self, ids_B: jax.Array) -> jax.Array:
+        return self.action_emb(ids_B)
+
+    def embed_prev(self, prev_action_B: jax.Array) -> jax.Array:
+        """Embedding of the previous action; -1 = the learned `go` vector."""
+        e = self.action_emb(jnp.maximum(prev_action_B, 0))
+        return jnp.where((prev_action_B < 0)[:, None], self.go[None, :], e)
+
+    def __call__(self, state, e_BE, visual, lang):
+        """state: {stream: (h, c)}; visual: dropped frames (B, h, w, C) with DF, else the encoded
+        (B, dframe); lang: {stream: (enc, keys, mask_or_None)}. Returns (state, outputs)."""
+        det = not self.train
+        S = len(self.streams)
+        # The shared modules see both streams stacked along the batch: one matmul, not two.
+        h_all = jnp.concatenate([state[s][0] for s in self.streams], axis=0)
+        queries = jnp.split(nn.relu(self.attn_query(h_all)), S, axis=0)
+        wl = {}
+        for s, q in zip(self.streams, queries):
+            enc, keys, mask = lang[s]
+            wl[s], _ = attend(enc, keys, q, mask)
+        if self.cfg.df:
+            wl_all = jnp.concatenate([wl[s] for s in self.streams], axis=0)
+            vis_all = jnp.concatenate([visual] * S, axis=0)
+            v = dict(zip(self.streams, jnp.split(self.dyn_filters(vis_all, wl_all), S, axis=0)))
+        else:
+            v = {s: visual for s in self.streams}
+        new_state, outs = {}, {}
+        for s in self.streams:
+            x = self.input_drop(jnp.concatenate([v[s], wl[s], e_BE], axis=-1), deterministic=det)
+            h, c = self.lstm[s](state[s], x)
+            # Dropout on both h and c after every step; the dropped state is what is carried.
+            h = self.hstate_drop(h, deterministic=det)
+            c = self.hstate_drop(c, deterministic=det)
+            new_state[s] = (h, c)
+            outs[s] = (h, jnp.concatenate([h, x], axis=-1))
+        policy = "apm" if self.cfg.fpp else "joint"
+        perception = "ipm" if self.cfg.fpp else "joint"
+        cont = outs[policy][1]
+        action_emb = self.actor(self.actor_drop(cont, deterministic=det))
+        out = {"action_logits": self.action_emb.attend(action_emb), "cont_policy": cont}
+        if self.cfg.ocl:
+            out["h_perception"] = outs[perception][0]
+        else:
+            out["cont_perception"] = outs[perception][1]
+        return new_state, out
+
+
+def _scan_body(cell: DecoderCell, carry, xs, lang, teacher_forcing: bool):
+    state, e = carry
+    visual_t, gold_t = xs
+    state, out = cell(state, e, visual_t, lang)
+    if teacher_forcing:
+        nxt = gold_t
+    else:  # MOCA's default: feed back the model's own greedy choice (no gradient through it)
+        nxt = jnp.argmax(jax.lax.stop_gradient(out["action_logits"]), axis=-1)
+    return (state, cell.embed_actions(nxt)), out
+
+
+class MOCA(nn.Module):
+    cfg: ModelConfig
+    vocab_size: int
+    train: bool = True
+    # Training-step optimisation (moca_jax.models.deferred): the decoder's weight gradients
+    # are computed after the scan. Only `deferred.value_and_grad` may differentiate it.
+    deferred_grads: bool = False
+
+    def setup(self):
+        c = self.cfg
+        ti = c.torch_init
+        self.streams = stream_names(c)
+        self.emb_word = embed(self.vocab_size, c.demb, ti, name="emb_word")
+        self.encoders = {s: LanguageEncoder(c.dhid, ti, c.mask_padding, name=f"enc_{s}")
+                         for s in self.streams}
+        self.attn_key = Linear(c.attn_dim, ti, name="attn_key")  # shared by the streams
+        self.cell = DecoderCell(c, self.train, self.deferred_grads, name="decoder")
+        self.lang_drop = nn.Dropout(c.lang_dropout)
+        self.vis_drop = nn.Dropout(c.vis_dropout)
+        if not c.df:
+            self.vis_encoder = VisualEncoder(c.n_df, ti, name="vis_encoder")
+        self.subgoal_head = Linear(1, ti, name="subgoal")
+        self.progress_head = Linear(1, ti, name="progress")
+        if c.ocl:
+            self.class_hidden = Linear(c.ipm_hidden, ti, name="class_hidden")
+            self.class_out = Linear(c.n_classes, ti, name="class_out")
+        else:
+            self.mask_decoder = MaskDecoder(c.mask_size, ti, name="mask_decoder")
+
+    # ------------------------------------------------------------------ language (once per episode)
+
+    def encode(self, batch):
+        """Encode each stream's language. Returns {'lang': {stream: (enc, keys, mask)},
+        'carry': {stream: (h0, c0)}}; 'carry' is the decoder's initial state."""
+        det = not self.train
+        lang, carry = {}, {}
+        for s in self.streams:
+            tok_key, len_key = LANG_KEYS[_tokens_for(self.cfg, s)]
+            tokens = jnp.asarray(batch[tok_key], jnp.int32)
+            lengths = jnp.asarray(batch[len_key], jnp.int32)
+            emb = self.lang_drop(self.emb_word(tokens), deterministic=det)
+            enc, pooled, valid = self.encoders[s](emb, lengths)
+            if stream_language(self.cfg, s) == "none":
+                enc, pooled = jnp.zeros_like(enc), jnp.zeros_like(pooled)
+            keys = nn.relu(self.attn_key(enc))  # loop-invariant half of ScaledDotAttn
+            lang[s] = (enc, keys, valid if self.cfg.mask_padding else None)
+            carry[s] = (pooled, jnp.zeros_like(pooled))
+        return {"lang": lang, "carry": carry}
+
+    # ------------------------------------------------------------------ vision
+
+    def _visual(self, frames):
+        """Decoder visual input from raw features (..., h, w, C), outside the recurrence."""
+        frames = jnp.asarray(frames, jnp.float32)
+        if not self.cfg.use_vision:
+            frames = jnp.zeros_like(frames)
+        frames = self.vis_drop(frames, deterministic=not self.train)
+        if self.cfg.df:
+            return frames
+        return self.vis_encoder(frames)
+
+    # ------------------------------------------------------------------ heads (outside the scan)
+
+    def _heads(self, out):
+        res = {"action_logits": out["action_logits"]}
+        cont = out["cont_policy"]
+        res["subgoal"] = jax.nn.sigmoid(self.subgoal_head(cont))[..., 0]
+        res["progress"] = jax.nn.sigmoid(self.progress_head(cont))[..., 0]
+        if self.cfg.ocl:
+            res["class_logits"] = self.class_out(nn.relu(self.class_hidden(out["h_perception"])))
+        else:
+            cp = out["cont_perception"]
+            masks = self.mask_decoder(cp.reshape(-1, cp.shape[-1]))
+            res["mask_logits"] = masks.reshape(cp.shape[:-1] + masks.shape[-2:])
+        return res
+
+    # ------------------------------------------------------------------ training forward
+
+    def __call__(self, batch):
+        """Scan the decoder over the whole (padded) trajectory. Outputs (B, T, ...)."""
+        enc = self.encode(batch)
+        visual = self._visual(batch["frames"])
+        B, T = visual.shape[:2]
+        teacher = self.cfg.teacher_forcing and self.train
+        gold = (jnp.asarray(batch["actions"], jnp.int32) if teacher
+                else jnp.zeros((B, T), jnp.int32))
+        e0 = self.cell.embed_prev(jnp.full((B,), -1, jnp.int32))
+        scan = nn.scan(functools.partial(_scan_body, teacher_forcing=teacher), variable_broadcast="params",
+                       variable_axes={"taps": 0, "tap_inputs": 0},
+                       split_rngs={"params": False, "dropout": True},
+                       in_axes=(1, nn.broadcast), out_axes=1)
+        _, out = scan(self.cell, (enc["carry"], e0), (visual, gold), enc["lang"])
+        return self._heads(out)
+
+    # ------------------------------------------------------------------ acting, one step
+
+    def decode_step(self, enc, carry, frame_BhwC, prev_action_B):
+        """One decoder step for the agent: frame (B, h, w, C), prev_action_B int (-1 = go).
+        Returns (carry, outputs) with the outputs of `__call__` without the time axis."""
+        visual = self._visual(frame_BhwC)
+        e = self.cell.embed_prev(jnp.asarray(prev_action_B, jnp.int32))
+        carry, out = self.cell(carry, e, visual, enc["lang"])
+        return carry, self._heads(out)
+
+
+def build_model(cfg: ModelConfig, vocab_size: int, train: bool = True) -> MOCA:
+    if vocab_size <= 2:
+        raise ValueError(f"build_model: vocab_size must be > 2 (got {vocab_size}); pass the word "
+                         "vocabulary's size")
+    return MOCA(cfg, int(vocab_size), train)
