@@ -70,8 +70,19 @@ class DataConfig:
 class EnvConfig:
     # Frame size rendered by the simulator (ALFRED: 300x300).
     frame_size: int = 300
-    # Procedural scenes per room kind available to training (the rest of each range is unseen).
+    # Held-out (unseen) floor plans: ALFRED's valid_unseen scenes. Must equal
+    # moca_jax.env.scene.UNSEEN_SCENES (their look is built in); Env.from_config checks it.
     unseen_scenes: tuple[int, ...] = (10, 219, 308, 424)
+    # Camera field of view in degrees (THOR's default, which ALFRED keeps: 90).
+    fov: float = 90.0
+    # Interaction / visibility distance in metres (ALFRED's visibilityDistance: 1.5).
+    reach: float = 1.5
+    # Replicate ALFRED's operator-precedence quirk that empties the heated/cooled/cleaned set
+    # when a hook fires on an empty receptacle (facts §6). False = the sets only grow.
+    alfred_state_reset: bool = False
+    # GotoLocation subgoal criterion, in actions from the planned pose (MOCA's rewards.json: 5;
+    # ALFRED HEAD: 3).
+    min_reach_distance: int = 5
 
 
 @dataclass

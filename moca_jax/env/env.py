@@ -85,6 +85,20 @@ class Env:
         self._obs_version = -1
         self._renderers: dict[tuple[int, int], Renderer] = {}
 
+    @classmethod
+    def from_config(cls, env_cfg) -> "Env":
+        """An Env from a config's `env` section (moca_jax.config.EnvConfig, duck-typed: this
+        package does not import the config module)."""
+        from moca_jax.env.scene import UNSEEN_SCENES
+        unseen = tuple(getattr(env_cfg, "unseen_scenes", UNSEEN_SCENES))
+        if tuple(sorted(unseen)) != tuple(sorted(UNSEEN_SCENES)):
+            raise EnvError(f"config key 'env.unseen_scenes' is {unseen}; the simulator's held-out floor plans "
+                           f"are {UNSEEN_SCENES} (moca_jax/env/scene.py), expected those")
+        return cls(int(env_cfg.frame_size), fov=float(getattr(env_cfg, "fov", DEFAULT_FOV)),
+                   reach=float(getattr(env_cfg, "reach", VISIBILITY_DISTANCE)),
+                   alfred_state_reset=bool(getattr(env_cfg, "alfred_state_reset", False)),
+                   min_reach_distance=int(getattr(env_cfg, "min_reach_distance", 5)))
+
     # -- setup ------------------------------------------------------------------------------------
     def reset(self, traj: dict) -> Observation:
         """Rebuild the initial state of a traj_data dict (its `scene`, task and plan)."""

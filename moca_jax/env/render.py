@@ -924,6 +924,8 @@ class Renderer:
             items.append(k)
             todo += world.contents(k)
         for k in items:
+            if world.is_hidden(k):  # inside a closed box in the hand
+                continue
             ob = world.objects[k]
             moved = dataclasses.replace(ob, position=tuple(float(v) for v in np.array(ob.position) + dx))
             for p in self._make_parts(moved, world.instance_of[k], world):

@@ -298,3 +298,14 @@ def test_scene_dict_round_trip_rebuilds_the_exact_initial_state():
         scene_from_alfred(bad)
     with pytest.raises(EnvError, match="scene"):
         Env(60).reset({"task_id": "x"})
+
+
+def test_env_from_config():
+    from moca_jax.config import Config
+    cfg = Config()
+    cfg.env.frame_size, cfg.env.reach, cfg.env.alfred_state_reset = 48, 1.25, True
+    env = Env.from_config(cfg.env)
+    assert (env.frame_size, env.reach, env.alfred_state_reset) == (48, 1.25, True)
+    cfg.env.unseen_scenes = (10,)
+    with pytest.raises(EnvError, match="env.unseen_scenes"):
+        Env.from_config(cfg.env)

@@ -1,0 +1,131 @@
+"""Thousands of random actions with random masks across many scenes: nothing raises and the
+world's invariants hold after every step."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from moca_jax import alfred_spec
+from moca_jax.env import Env, Task, generate_scene, goal_conditions_met
+
+SCENES = (1, 10, 17, 28, 203, 219, 226, 302, 308, 321, 404, 424)
+STEPS = 260
+S = 80
+
+
+def random_mask(rng, obs, world):
+    r = rng.random()
+    if r < 0.55 and obs.objects:
+        near = [i for i, (oid, _) in obs.objects.items() if oid in world.visible_ids]
+        pool = near if near and rng.random() < 0.8 else list(obs.objects)
+        m = obs.instances == pool[rng.integers(len(pool))]
+        if rng.random() < 0.3:  # a sloppy mask: its box, like a Mask R-CNN soft mask
+            ys, xs = np.nonzero(m)
+            m = np.zeros_like(m)
+            m[ys.min():ys.max() + 1, xs.min():xs.max() + 1] = True
+        return m
+    if r < 0.75:
+        m = np.zeros((S, S), bool)
+        y, x = rng.integers(0, S, 2)
+        m[y:y + rng.integers(1, S), x:x + rng.integers(1, S)] = True
+        return m
+    if r < 0.9:
+        return rng.random((S, S)) < rng.random() * 0.2
+    if r < 0.95:
+        return np.zeros((S, S), bool)
+    return rng.random((S // 2, S)) < 0.5  # wrong shape
+
+
+def plausible_action(world, oid, rng):
+    o = world.objects[oid]
+    c = o.cls
+    options = []
+    if c.pickupable and world.held is None:
+        options.append("PickupObject")
+    if c.receptacle and world.held is not None:
+        options.append("PutObject")
+    if c.openable:
+        options.append("CloseObject" if o.is_open else "OpenObject")
+    if c.toggleable:
+        options.append("ToggleObjectOff" if o.is_toggled else "ToggleObjectOn")
+    if c.sliceable:
+        options.append("SliceObject")
+    return options[rng.integers(len(options))] if options else "PickupObject"
+
+
+def check_invariants(world, obs, before_ids):
+    objs = world.objects
+    ids = set(objs)
+    # nothing lost or duplicated: only slicing replaces an object by its pieces
+    removed, added = before_ids - ids, ids - before_ids
+    assert all(world.sliced_from.get(a) in removed for a in added), (removed, added)
+    for r in removed:
+        assert any(world.sliced_from.get(a) == r for a in ids), r
+    assert len(world.instance_of) == len(set(world.instance_of.values()))
+    # at most one held object, outside every receptacle; parents exist, no cycles
+    if world.held is not None:
+        assert world.held in objs and objs[world.held].cls.pickupable and objs[world.held].parent is None
+    for k, o in objs.items():
+        if o.parent is not None:
+            assert o.parent in objs and objs[o.parent].cls.receptacle, (k, o.parent)
+            assert len(world.parent_receptacles(k)) < 10
+        x, y, z = o.position
+        assert -0.1 <= x <= world.scene.width + 0.1 and -0.1 <= z <= world.scene.depth + 0.1
+    # contents of closed containers are never in the frame; every id in the frame is known
+    shown = {oid for oid, _ in obs.objects.values()}
+    assert not any(world.is_hidden(k) for k in shown)
+    assert set(np.unique(obs.instances)) - {0} == set(obs.objects)
+    assert world.visible_ids <= shown
+
+
+def test_random_actions_keep_the_invariants():
+    rng = np.random.default_rng(1234)
+    env = Env(S)
+    n_success = {a: 0 for a in alfred_spec.LOW_ACTIONS}
+    for num in SCENES:
+        scene = generate_scene(num, int(rng.integers(1000)))
+        obs = env.reset_scene(scene)
+        kinds = sorted({o.object_type for o in scene.objects if o.cls.pickupable})
+        receps = sorted({o.object_type for o in scene.objects if o.cls.receptacle})
+        tasks = [Task(tt, kinds[rng.integers(len(kinds))], receps[rng.integers(len(receps))], "Bowl", "DeskLamp",
+                      bool(rng.random() < 0.3)) for tt in alfred_spec.TASK_TYPES]
+        for _ in range(STEPS):
+            world = env.world
+            before_ids = set(world.objects)
+            before = obs
+            if rng.random() < 0.03:  # jump next to a random object so that interactions happen
+                pool = [k for k, o in world.objects.items() if o.cls.interactable and not world.is_hidden(k)
+                        and not world.is_held(k)]
+                poses = env.interaction_poses(pool[rng.integers(len(pool))], max_renders=4)
+                if poses:
+                    obs = env.teleport(poses[0])
+                    before = obs
+            r = rng.random()
+            near = [k for k in world.visible_ids if k != world.held]
+            if r < 0.4:
+                a = alfred_spec.NAV_ACTIONS[rng.integers(5)]
+            elif r < 0.7 or not near:
+                a = alfred_spec.INTERACT_ACTIONS[rng.integers(7)]
+            else:  # an action that suits a visible object, with its exact mask
+                oid = near[rng.integers(len(near))]
+                a = plausible_action(world, oid, rng)
+            mask = None
+            if alfred_spec.has_interaction(a):
+                mask = obs.mask_of(oid) if r >= 0.7 and near else random_mask(rng, obs, world)
+            if rng.random() < 0.01:
+                a = "<<seg>>"
+            obs, info = env.step(a, mask)
+            assert isinstance(info.error, str) and info.success == (info.error == "")
+            if info.success:
+                n_success[a] += 1
+            else:  # a failed action changes nothing: the next frame is pixel-identical
+                assert np.array_equal(obs.rgb, before.rgb)
+            check_invariants(world, obs, before_ids)
+            for t in tasks:
+                s, ts = goal_conditions_met(world, t)
+                assert 0 <= s <= ts
+    # the fuzz reached the interesting states, not only failures
+    for a in ("PickupObject", "PutObject", "OpenObject", "CloseObject", "MoveAhead_25", "ToggleObjectOn"):
+        assert n_success[a] > 0, (a, n_success)
+    assert n_success["SliceObject"] > 0
+    assert sum(n_success.values()) > len(SCENES) * STEPS * 0.3
