@@ -93,3 +93,14 @@ def test_preprocess_cli_without_train_files_builds_the_vocab_from_the_split(tmp_
     # The library entry point stays strict: a vocabulary from 'train' needs the train files.
     with pytest.raises(DataError, match=r"train/.*traj_data\.json: trajectory file does not exist \(listed in the split file as train: "):
         pp.preprocess_root(root, None, ["valid_seen"], progress=False)
+
+
+def test_the_simulators_output_is_read_unchanged(tmp_path):
+    generate = pytest.importorskip("moca_jax.env.generate", reason="the simulator's generator is not there yet")
+    root = generate.generate_dataset(tmp_path / "sim", {"train": 2, "valid_seen": 1}, seed=0, progress=False)
+    stats = root_stats(root, progress=False)  # <root>/splits.json, every file validated
+    assert stats["train"].trajectories == 2 and stats["train"].annotations >= 2
+    assert stats["train"].interaction_steps > 0
+    res = pp.preprocess_root(root, None, ["train", "valid_seen"], progress=False)
+    assert len(res.splits["train"]) == stats["train"].annotations
+    assert res.rebuilt == stats["train"].annotations + stats["valid_seen"].annotations
