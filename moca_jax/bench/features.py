@@ -1,0 +1,60 @@
+"""Frames per second of the frozen encoder (224x224 and the quick config's size) and of the
+instance segmenter, on this machine's CPU/accelerator.
+
+Weights are random with the real shapes (speed does not depend on their values). Encoder rows
+time `FrozenEncoder.encode` on uint8 300x300 frames, resize and normalisation included; the
+segmenter rows time the network alone and the full `detect` (network + connected components
++ masks at 300x300).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from moca_jax.bench import measure
+
+FRAME = 300
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--features-sizes", type=int, nargs="+", default=[224, 112],
+                        help="encoder input sizes (default: 224 = MOCA, 112 = configs/quick.py)")
+    parser.add_argument("--features-segmenter-size", type=int, default=128,
+                        help="segmenter resolution (default: perception.segmenter_size)")
+    parser.add_argument("--features-segmenter-width", type=int, default=32)
+
+
+def run(args) -> list[dict]:
+    import jax
+
+    from moca_jax.perception.encoder import random_encoder
+    from moca_jax.perception.segmenter import Segmenter, init_params
+
+    batches = args.batch or [32]
+    rows = []
+    rng = np.random.default_rng(0)
+    device = jax.devices()[0].platform
+    for size in getattr(args, "features_sizes", [224, 112]):
+        for b in batches:
+            enc = random_encoder(size, width=64, batch_size=b)
+            frames = rng.integers(0, 256, (b, FRAME, FRAME, 3), dtype=np.uint8)
+            t = measure(lambda: enc.encode(frames), repeats=args.repeats, warmup=args.warmup)
+            rows.append({"model": "encoder ResNet-18", "input": f"{size}x{size}", "grid": f"{enc.grid}x{enc.grid}x512",
+                         "batch": b, "device": device, "frames_per_s": b / t["median_s"],
+                         "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"]})
+    s = getattr(args, "features_segmenter_size", 128)
+    w = getattr(args, "features_segmenter_width", 32)
+    for b in batches:
+        seg = Segmenter(init_params(w, s), size=s, width=w, batch_size=b, score_threshold=0.0, min_pixels=0)
+        frames = rng.integers(0, 256, (b, FRAME, FRAME, 3), dtype=np.uint8)
+        small = frames[:, :s, :s]
+        t = measure(lambda: jax.block_until_ready(seg._predict(seg.params, small)), repeats=args.repeats,
+                    warmup=args.warmup)
+        rows.append({"model": f"segmenter net (width {w})", "input": f"{s}x{s}", "grid": f"{s}x{s}x120", "batch": b,
+                     "device": device, "frames_per_s": b / t["median_s"], "ms_per_frame": 1e3 * t["median_s"] / b,
+                     "first_call_s": t["first_s"]})
+        t = measure(lambda: seg.detect(frames), repeats=max(1, args.repeats // 2), warmup=1)
+        rows.append({"model": "segmenter detect (+CC, masks)", "input": f"{FRAME}->{s}", "grid": f"{FRAME}x{FRAME}",
+                     "batch": b, "device": device, "frames_per_s": b / t["median_s"],
+                     "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"]})
+    return rows

@@ -1,0 +1,155 @@
+"""`python -m moca_jax.perception COMMAND ...`: perception weights, features and conversions."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EPILOG = """commands:
+  pretrain        pretrain the frozen ResNet-18 on simulator frames (training split), report
+                  its cell accuracy on valid_unseen frames; resumable and cached
+  segmenter       train the instance segmenter (mask generator) on simulator frames; report mean
+                  IoU and AP@0.5 on valid_unseen frames; resumable and cached
+  features        extract encoder features for every trajectory (train: + DA variants);
+                  resumable, cached per variant
+  eval-masks      mask quality (mean IoU, AP@0.5) of a generator on a split's frames
+  convert-weights torchvision ResNet-18 state dict (.npz / .pt) -> the project's encoder .npz
+  convert-feat    ALFRED feat_conv.pt (N, 512, 7, 7) -> features .npy (N, 7, 7, 512)
+
+examples:
+  python -m moca_jax.perception pretrain --config configs/quick.py
+  python -m moca_jax.perception features --config configs/quick.py --data data/sim_quick
+  python -m moca_jax.perception convert-weights resnet18.pth encoder.npz
+  python -m moca_jax.perception convert-feat traj/feat_conv.pt traj/features/orig.npy --length 61
+"""
+
+
+def _add_config(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", default="configs/default.py", help="config file (default: %(default)s)")
+    p.add_argument("--data", default=None, help="data root (overrides data.root)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="dotted config override, repeatable (e.g. --set perception.pretrain_steps=100)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _load(args):
+    from moca_jax.config import load_config
+
+    overrides = list(args.set)
+    if args.data:
+        overrides.append(f"data.root={args.data}")
+    return load_config(args.config, overrides)
+
+
+def _print(obj) -> None:
+    print(json.dumps(obj, indent=1, sort_keys=True, default=str))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m moca_jax.perception", description=__doc__, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("pretrain", help="pretrain the encoder on simulator frames")
+    _add_config(p)
+    p.add_argument("--out", default=None, help="weights file (default: the cached <data>/perception/encoder-<key>.npz)")
+
+    p = sub.add_parser("segmenter", help="train the instance segmenter on simulator frames")
+    _add_config(p)
+    p.add_argument("--out", default=None, help="weights file (default: <data>/perception/segmenter-<key>.npz)")
+
+    p = sub.add_parser("features", help="extract encoder features (+ DA variants) for every trajectory")
+    _add_config(p)
+    p.add_argument("--splits", nargs="+", default=None, help="splits (default: data.train_split + data.valid_splits)")
+
+    p = sub.add_parser("eval-masks", help="mean IoU / AP@0.5 of a mask generator on a split's frames")
+    _add_config(p)
+    p.add_argument("--split", default="valid_unseen")
+    p.add_argument("--generator", choices=("learned", "oracle", "precomputed"), default="learned")
+    p.add_argument("--precomputed-dir", default="", help="for --generator precomputed")
+    p.add_argument("--frames", type=int, default=None, help="frames to evaluate (default: perception.eval_max_frames)")
+
+    p = sub.add_parser("convert-weights", help="torchvision ResNet-18 state dict -> encoder .npz")
+    p.add_argument("src", help="state dict: .npz of name -> array with torchvision's names, or .pt/.pth (needs torch)")
+    p.add_argument("out", help="output .npz")
+
+    p = sub.add_parser("convert-feat", help="ALFRED feat_conv.pt -> channels-last .npy feature file")
+    p.add_argument("src", help="feat_conv*.pt (needs torch) or an .npy in the same (N, C, h, w) layout")
+    p.add_argument("out", help="output .npy, e.g. <traj>/features/orig.npy")
+    p.add_argument("--length", type=int, default=None, help="keep the first LENGTH frames (= len(low_actions) + 1)")
+    p.add_argument("--dtype", choices=("float16", "float32"), default="float16")
+    p.add_argument("--view", type=int, default=2, help="view of a panoramic (5, N, C, h, w) file (2 = front)")
+
+    args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    except (ValueError, FileNotFoundError, RuntimeError, KeyError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    if args.command == "convert-weights":
+        from moca_jax.perception.convert import convert_file
+
+        print(convert_file(args.src, args.out))
+        return 0
+    if args.command == "convert-feat":
+        from moca_jax.data.features import convert_feat_conv
+
+        print(convert_feat_conv(args.src, args.out, length=args.length, dtype=args.dtype, view=args.view))
+        return 0
+
+    cfg = _load(args)
+    progress = not args.quiet
+    if args.command == "pretrain":
+        from moca_jax.perception.pretrain import default_encoder_path, pretrain_encoder
+
+        out = Path(args.out) if args.out else default_encoder_path(cfg)
+        if out.is_file():
+            print(f"cached: {out}")
+        else:
+            out = pretrain_encoder(cfg, out=out, progress=progress)
+        _print({"weights": str(out), **json.loads(out.with_suffix(".json").read_text())}
+               if out.with_suffix(".json").is_file() else {"weights": str(out)})
+        return 0
+    if args.command == "segmenter":
+        from moca_jax.perception.pretrain import default_segmenter_path, train_default_segmenter
+
+        out = Path(args.out) if args.out else default_segmenter_path(cfg)
+        if out.is_file():
+            print(f"cached: {out}")
+        else:
+            out = train_default_segmenter(cfg, out=out, progress=progress)
+        _print({"weights": str(out), **json.loads(out.with_suffix(".json").read_text())}
+               if out.with_suffix(".json").is_file() else {"weights": str(out)})
+        return 0
+    if args.command == "features":
+        from moca_jax.perception.features import extract_features
+
+        _print(extract_features(cfg, cfg.data.root, args.splits, progress=progress))
+        return 0
+    if args.command == "eval-masks":
+        import numpy as np
+
+        from moca_jax.perception import masks
+        from moca_jax.perception.pretrain import collect
+        from moca_jax.perception.segmenter import evaluate_detections
+
+        frames = collect(cfg, args.split, args.frames or cfg.perception.eval_max_frames, progress=progress)
+        if args.generator == "oracle":
+            gen = masks.OracleMasks()
+        elif args.generator == "precomputed":
+            gen = masks.PrecomputedMasks(args.precomputed_dir)
+        else:
+            gen = masks.load_learned_masks(cfg)
+        dets = [[(d.class_id, d.mask, d.score) for d in gen(f)] for f in frames]
+        _print({"split": args.split, "generator": args.generator, **evaluate_detections(frames, dets)})
+        return 0
+    raise AssertionError(args.command)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
