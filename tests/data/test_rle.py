@@ -11,7 +11,7 @@ from moca_jax.data import rle
 from moca_jax.data.schema import DataError, iter_split, load_splits
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, database=None)  # no .hypothesis folder in the checkout
 @given(st.integers(1, 12).flatmap(lambda n: st.tuples(
     st.just(n), st.lists(st.booleans(), min_size=n * n, max_size=n * n))))
 def test_round_trip_on_random_masks(case):
