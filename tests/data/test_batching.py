@@ -188,3 +188,13 @@ def test_records_of_another_vocabulary_are_refused(index):
     assert bt.Collator(vocab_hash=index.vocab_hash)(samples, 1)["sample_valid"].all()
     with pytest.raises(DataError, match=r"ann_0\.json: stamp\.vocab_hash is \w+, expected 0000"):
         bt.Collator(vocab_hash="0000")(samples, 1)
+
+
+def test_collator_from_config(index):
+    cfg = Config().replace("data.time_buckets=(64,)", "data.lang_buckets=(64,)", "model.ocl=false",
+                           "model.mask_size=20")
+    collate = bt.Collator.from_config(cfg)
+    batch = collate(bt.make_samples(index, ["orig"])[:2], 2)
+    assert batch["actions"].shape == (2, 64) and batch["goal"].shape == (2, 64)
+    assert batch["masks"].shape == (2, 64, 20, 20)
+    assert "masks" not in bt.Collator.from_config(Config())(bt.make_samples(index, ["orig"])[:1], 1)
