@@ -156,9 +156,11 @@ class Expert:
         self.steps.append(step)
 
     def _nav(self, action: str) -> None:
-        self.obs, info = self.env.step(action, None)
-        if not info.success:
-            raise ExpertFailure(f"{action} failed during navigation: {info.error}")
+        # Navigation goes straight to the world (what Env.step does for it) without rendering the
+        # intermediate frames; the frame is rendered when the next interaction needs it.
+        r = self.world.apply(action)
+        if not r.success:
+            raise ExpertFailure(f"{action} failed during navigation: {r.error}")
         self.low.append(trajlib.nav_low_action(action, len(self.high) - 1))
 
     def _mask_of(self, oid: str) -> np.ndarray:
@@ -168,6 +170,7 @@ class Expert:
         return self.obs.instances == iid
 
     def _interact(self, action: str, oid: str, extra_api: dict | None = None) -> None:
+        self.obs = self.env.observation()
         mask = self._mask_of(oid)
         if mask.sum() < 1:
             raise ExpertFailure(f"{action}: {oid} is not in view")
@@ -180,7 +183,7 @@ class Expert:
 
     # -- looking at things -----------------------------------------------------------------------
     def _render_instances(self, world) -> np.ndarray:
-        return self.env.render_instances(world)
+        return self.env.renderer.render(world)[1]
 
     def _visible_enough(self, world, oid) -> bool:
         """`oid` shows with enough pixels that its own mask selects it (ALFRED's IoU rule)."""

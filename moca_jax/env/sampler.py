@@ -174,17 +174,19 @@ def feasible_options(scene: scenelib.Scene, task_type: str) -> list[dict]:
                     continue
                 if fixture == "SinkBasin" and "Faucet" not in present:
                     continue
+                if not _fits(scene, tcls, fixture):
+                    continue
             if task_type == "pick_and_place_with_movable_recep":
                 for m in movable:
-                    if not cat.can_hold(m, tcls):
+                    if not cat.can_hold(m, tcls) or not _fits(scene, tcls, m):
                         continue
                     for p in receps:
-                        if cat.can_hold(p, m) and not _goal_started(scene, tcls, p, mrecep=m):
+                        if cat.can_hold(p, m) and _fits(scene, m, p) and not _goal_started(scene, tcls, p, mrecep=m):
                             out.append(dict(object_target=obj, parent_target=p, mrecep_target=m,
                                             toggle_target="", object_sliced=sliced))
                 continue
             for p in receps:
-                if not cat.can_hold(p, tcls):
+                if not cat.can_hold(p, tcls) or not _fits(scene, tcls, p):
                     continue
                 if task_type in _STATE_RECEP and p == _STATE_RECEP[task_type][0]:
                     continue  # "put a chilled apple in the fridge" would be met by cooling alone
@@ -193,6 +195,19 @@ def feasible_options(scene: scenelib.Scene, task_type: str) -> list[dict]:
                 out.append(dict(object_target=obj, parent_target=p, mrecep_target="", toggle_target="",
                                 object_sliced=sliced))
     return out
+
+
+def _fits(scene, cls: str, recep_type: str) -> bool:
+    """Some `recep_type` instance has a free spot for an object of class `cls` (either way round)."""
+    size = cat.get(cls).size
+    for r in scene.objects:
+        if r.object_type != recep_type or _room(scene, r) < 1:
+            continue
+        others = [o for o in scene.objects if o.parent == r.object_id or o.support == r.object_id]
+        for sz in (size, (size[2], size[1], size[0])):
+            if scenelib.find_place(r, sz, others, near=(r.position[0], r.position[2])) is not None:
+                return True
+    return False
 
 
 def _room(scene, recep) -> float:
