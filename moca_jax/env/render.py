@@ -257,16 +257,26 @@ class Renderer:
         self._room_fill = (0, 0, 0)
         self._nodes_key = None
         self._nodes = None
+        self._bg = None
+        self._bg_light = None
+        self._cameras: dict = {}
 
     # -- camera -----------------------------------------------------------------------------------
     def camera(self, pose):
-        th, h = math.radians(pose.rotation), math.radians(pose.horizon)
+        """(camera position, rotation with rows right/up/forward) of an agent pose."""
+        R = self._cameras.get((pose.rotation, pose.horizon))
+        if R is None:
+            R = self._rotation(pose.rotation, pose.horizon)
+            self._cameras[(pose.rotation, pose.horizon)] = R
+        return np.array([pose.x, CAMERA_HEIGHT, pose.z]), R
+
+    @staticmethod
+    def _rotation(rotation, horizon):
+        th, h = math.radians(rotation), math.radians(horizon)
         fwd = np.array([math.sin(th) * math.cos(h), -math.sin(h), math.cos(th) * math.cos(h)])
         right = np.array([math.cos(th), 0.0, -math.sin(th)])
         up = np.cross(fwd, right)
-        R = np.stack([right, up, fwd])
-        C = np.array([pose.x, CAMERA_HEIGHT, pose.z])
-        return C, R
+        return np.stack([right, up, fwd])
 
     # -- room -------------------------------------------------------------------------------------
     def _build_room(self, light: float):
@@ -887,8 +897,11 @@ class Renderer:
             self._build_room(light)
             self._room_light = light
         C, R = self.camera(world.agent)
-        rgb = np.empty((self.S, self.S, 3), np.uint8)
-        rgb[:] = np.array(self._room_fill, np.uint8)
+        if self._bg is None or self._bg_light != light:
+            self._bg = np.empty((self.S, self.S, 3), np.uint8)
+            self._bg[:] = np.array(self._room_fill, np.uint8)
+            self._bg_light = light
+        rgb = self._bg.copy()
         inst = np.zeros((self.S, self.S), np.int32)
         self._draw(rgb, inst, self._room, C, R)
         self._draw_lines(rgb, C, R)

@@ -556,7 +556,9 @@ class _Builder:
                 taken = [footprint(o) for o in self.objects if o.cls.wall and abs(o.position[1] - y0) < 0.9]
                 tall = [footprint(o) for o in self.objects if o.box[4] > y0 and not o.cls.wall]
                 if not any(_overlap(r, t, 0.1) for t in taken + tall):
-                    return self.add(cls, r, y0, sy, self.wall_facing(wall))
+                    obj = self.add(cls, r, y0, sy, self.wall_facing(wall))
+                    obj.is_toggled = cls == "LightSwitch"  # the room light starts on
+                    return obj
         return None
 
     # -- rooms --------------------------------------------------------------------------------
