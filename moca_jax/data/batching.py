@@ -117,6 +117,26 @@ def read_features(traj_dir: Path, variant: str, length: int,
     return FeatureStore(traj_dir).read(variant, length=length, grid=grid)
 
 
+def language_batch(records: Sequence[dict], lang_buckets: Sequence[int] = (),
+                   batch_size: int | None = None) -> dict[str, np.ndarray]:
+    """The language keys of a batch from pp records (or their `num`): `goal` (goal + <<goal>>),
+    `instr` (the sentences concatenated, ending with <<stop>>), `goal_instr` (both joined), each
+    with its `_len`; padded with 0 to the bucketed maximum; rows past the records are filler."""
+    nums = [r.get("num", r) for r in records]
+    B = len(nums) if batch_size is None else batch_size
+    goals = [list(n["lang_goal"]) for n in nums]
+    instrs = [[w for sent in n["lang_instr"] for w in sent] for n in nums]
+    out: dict[str, np.ndarray] = {}
+    for name, seqs in (("goal", goals), ("instr", instrs), ("goal_instr", [g + i for g, i in zip(goals, instrs)])):
+        arr = np.zeros((B, bucket_length(max(map(len, seqs)), lang_buckets)), np.int32)
+        lens = np.zeros(B, np.int32)
+        for i, seq in enumerate(seqs):
+            arr[i, :len(seq)] = seq
+            lens[i] = len(seq)
+        out[name], out[f"{name}_len"] = arr, lens
+    return out
+
+
 class Collator:
     """`collate(samples, batch_size) -> batch`, the callable the training pipeline uses."""
 
@@ -153,30 +173,23 @@ class Collator:
         first = read_features(samples[0].traj_dir, samples[0].variant, samples[0].length, self.feature_shape)
         shape = tuple(first.shape[1:])  # every row of a batch must have the same (h, w, C)
         feats = [first] + [read_features(s.traj_dir, s.variant, s.length, shape) for s in samples[1:]]
-        out = {
-            "goal": np.zeros((B, d.Lg), np.int32), "goal_len": np.zeros(B, np.int32),
-            "instr": np.zeros((B, d.Li), np.int32), "instr_len": np.zeros(B, np.int32),
-            "goal_instr": np.zeros((B, d.Lgi), np.int32), "goal_instr_len": np.zeros(B, np.int32),
+        nums = [load_pp(s.pp, self.vocab_hash)["num"] for s in samples]
+        for s, num in zip(samples, nums):
+            if (len(num["action_low"]), len(num["lang_goal"]), sum(map(len, num["lang_instr"]))) != \
+                    (s.length, s.goal_len, s.instr_len):
+                raise DataError(f"{s.pp}: record lengths differ from the pp index; rerun preprocessing")
+        out = language_batch(nums, self.lang_buckets, B)
+        out.update({
             "frames": np.zeros((B, T, *shape), np.float32),
             "actions": np.zeros((B, T), np.int32), "length": np.zeros(B, np.int32),
             "interact": np.zeros((B, T), bool), "classes": np.zeros((B, T), np.int32),
             "subgoal": np.zeros((B, T), np.float32), "progress": np.zeros((B, T), np.float32),
             "sample_valid": np.zeros(B, bool),
-        }
+        })
         if self.mask_size:
             out["masks"] = np.zeros((B, T, self.mask_size, self.mask_size), bool)
-        for i, (s, f) in enumerate(zip(samples, feats)):
-            num = load_pp(s.pp, self.vocab_hash)["num"]
-            goal = num["lang_goal"]
-            instr = [w for sent in num["lang_instr"] for w in sent]
-            n = len(num["action_low"])
-            if n != s.length or len(goal) != s.goal_len or len(instr) != s.instr_len:
-                raise DataError(f"{s.pp}: record lengths differ from the pp index; rerun preprocessing")
-            out["goal"][i, :len(goal)] = goal
-            out["instr"][i, :len(instr)] = instr
-            out["goal_instr"][i, :len(goal) + len(instr)] = goal + instr
-            out["goal_len"][i], out["instr_len"][i] = len(goal), len(instr)
-            out["goal_instr_len"][i] = len(goal) + len(instr)
+        for i, (s, f, num) in enumerate(zip(samples, feats, nums)):
+            n = s.length
             out["frames"][i, :n] = f  # float16 -> float32 here, one batch row at a time
             out["actions"][i, :n] = num["action_low"]
             out["length"][i] = n
@@ -313,5 +326,5 @@ def describe_shapes(shapes: dict[BatchDims, int]) -> str:
 
 __all__ = [
     "Sample", "make_samples", "split_samples", "NOT_PERFECT", "bucket_length", "BatchDims",
-    "Collator", "Batches", "prefetch", "read_features", "describe_shapes",
+    "Collator", "Batches", "prefetch", "read_features", "describe_shapes", "language_batch",
 ]

@@ -198,3 +198,13 @@ def test_collator_from_config(index):
     assert batch["actions"].shape == (2, 64) and batch["goal"].shape == (2, 64)
     assert batch["masks"].shape == (2, 64, 20, 20)
     assert "masks" not in bt.Collator.from_config(Config())(bt.make_samples(index, ["orig"])[:1], 1)
+
+
+def test_language_batch_is_the_collators_layout(index):
+    samples = bt.make_samples(index, ["orig"])[:3]
+    batch = bt.Collator(lang_buckets=(16, 64))(samples, 4)
+    records = [json.loads(s.pp.read_text()) for s in samples]
+    lang = bt.language_batch(records, (16, 64), batch_size=4)
+    assert set(lang) == {"goal", "goal_len", "instr", "instr_len", "goal_instr", "goal_instr_len"}
+    assert all(np.array_equal(lang[k], batch[k]) for k in lang)
+    assert bt.language_batch(records[:1])["goal"].shape == (1, records[0]["num"]["lang_goal"].__len__())

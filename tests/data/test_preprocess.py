@@ -178,3 +178,16 @@ def test_index_round_trips(sim_root):
     res = _run(sim_root)
     again = pp.SplitIndex.load(sim_root, "train")
     assert again.rows == res.splits["train"].rows and again.vocab_hash == res.vocab.hash
+
+
+def test_test_splits_get_language_only(tmp_path):
+    traj = make_traj([["MoveAhead_25"], ["PickupObject"]])
+    test_traj = {k: traj[k] for k in ("task_id", "scene", "turk_annotations")}
+    root = write_root(tmp_path / "r", {"train": [traj], "tests_seen": [test_traj]})
+    res = pp.preprocess_root(root, None, ["tests_seen"], progress=False)
+    (row,) = res.splits["tests_seen"].rows
+    rec = json.loads((root / row["pp"]).read_text())
+    assert set(rec["num"]) == {"lang_goal", "lang_instr"} and "length" not in row
+    from moca_jax.data.batching import make_samples
+    with pytest.raises(DataError, match="has no expert actions"):
+        make_samples(res.splits["tests_seen"])
