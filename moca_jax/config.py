@@ -179,7 +179,7 @@ class PerceptionConfig:
     segmenter_weights: str = ""
     # Input and output resolution of the per-pixel class + boundary network.
     segmenter_size: int = 128
-    segmenter_width: int = 32
+    segmenter_width: int = 16
     segmenter_steps: int = 2000
     segmenter_batch_size: int = 16
     segmenter_lr: float = 2e-3

@@ -21,7 +21,7 @@ def add_arguments(parser) -> None:
                         help="encoder input sizes (default: 224 = MOCA, 112 = configs/quick.py)")
     parser.add_argument("--features-segmenter-size", type=int, default=128,
                         help="segmenter resolution (default: perception.segmenter_size)")
-    parser.add_argument("--features-segmenter-width", type=int, default=32)
+    parser.add_argument("--features-segmenter-width", type=int, default=16)
 
 
 def run(args) -> list[dict]:
@@ -43,7 +43,7 @@ def run(args) -> list[dict]:
                          "batch": b, "device": device, "frames_per_s": b / t["median_s"],
                          "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"]})
     s = getattr(args, "features_segmenter_size", 128)
-    w = getattr(args, "features_segmenter_width", 32)
+    w = getattr(args, "features_segmenter_width", 16)
     for b in batches:
         seg = Segmenter(init_params(w, s), size=s, width=w, batch_size=b, score_threshold=0.0, min_pixels=0)
         frames = rng.integers(0, 256, (b, FRAME, FRAME, 3), dtype=np.uint8)

@@ -149,8 +149,11 @@ def pretrain_encoder(cfg, *, out: str | os.PathLike | None = None, frame_source=
 
     model = PretrainNet(p.encoder_width, train=True)
     enc_vars = init_variables(p.encoder_width, seed=cfg.train.seed)
-    head = nn.Dense(N_CLASSES).init(jax.random.PRNGKey(cfg.train.seed), jnp.zeros((1, 8 * p.encoder_width)))
-    params = {"encoder": enc_vars["params"], "head": head["params"]}
+    feat = 8 * p.encoder_width  # the head: LeCun-normal kernel, zero bias (drawn with NumPy: no compiles)
+    hrng = np.random.default_rng(cfg.train.seed)
+    head = {"kernel": (hrng.standard_normal((feat, N_CLASSES)) / np.sqrt(feat)).astype(np.float32),
+            "bias": np.zeros(N_CLASSES, np.float32)}
+    params = {"encoder": enc_vars["params"], "head": head}
     stats = {"encoder": enc_vars["batch_stats"]}
     tx = optax.adam(p.pretrain_lr)
 
@@ -174,7 +177,7 @@ def pretrain_encoder(cfg, *, out: str | os.PathLike | None = None, frame_source=
         return x, t
 
     work = out.with_suffix(".work")
-    state = train_loop(work_dir=work, state=(params, stats, tx.init(params)), step_fn=step, sample=sample,
+    state = train_loop(work_dir=work, state=(params, stats, jax.jit(tx.init)(params)), step_fn=step, sample=sample,
                        steps=p.pretrain_steps, seed=cfg.train.seed, checkpoint_every=p.checkpoint_every,
                        desc="pretrain encoder", progress=progress)
     params, stats, _ = jax.device_get(state)

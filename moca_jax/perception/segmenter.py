@@ -172,7 +172,7 @@ def train_segmenter(frames: list[Frame], *, size: int, width: int, steps: int, b
     model = SegNet(width)
     params = init_params(width, size, seed)
     tx, step = make_train_step(model, lr, fg_weight)
-    state = (params, tx.init(params))
+    state = (params, jax.jit(tx.init)(params))  # one compile, not one per parameter shape
     state = train_loop(work_dir=work_dir, state=state, step_fn=step, sample=sampler(data, batch), steps=steps,
                        seed=seed, checkpoint_every=checkpoint_every, desc="segmenter", progress=progress)
     return jax.device_get(state[0])
