@@ -183,6 +183,8 @@ class PerceptionConfig:
     segmenter_steps: int = 2000
     segmenter_batch_size: int = 16
     segmenter_lr: float = 2e-3
+    # Loss weight of object pixels relative to background (walls/floor dominate the frames).
+    segmenter_fg_weight: float = 3.0
     # Connected components smaller than this many pixels (at frame size) are dropped.
     segmenter_min_pixels: int = 16
     # Detections below this score are dropped (MOCA's Mask R-CNN: box_score_thresh 0.05).

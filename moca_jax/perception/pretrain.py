@@ -58,7 +58,7 @@ def _hash(obj) -> str:
 ENCODER_FIELDS = ("image_size", "encoder_width", "pretrain_steps", "pretrain_batch_size", "pretrain_lr",
                   "pretrain_max_frames", "frame_stride")
 SEGMENTER_FIELDS = ("segmenter_size", "segmenter_width", "segmenter_steps", "segmenter_batch_size",
-                    "segmenter_lr", "pretrain_max_frames", "frame_stride")
+                    "segmenter_lr", "segmenter_fg_weight", "pretrain_max_frames", "frame_stride")
 
 
 def perception_dir(cfg) -> Path:
@@ -255,7 +255,8 @@ def train_default_segmenter(cfg, *, out: str | os.PathLike | None = None, frame_
         train_frames = collect(cfg, cfg.data.train_split, p.pretrain_max_frames, frame_source=frame_source,
                                progress=progress)
     params = train_segmenter(train_frames, size=p.segmenter_size, width=p.segmenter_width, steps=p.segmenter_steps,
-                             batch=p.segmenter_batch_size, lr=p.segmenter_lr, seed=cfg.train.seed,
+                             batch=p.segmenter_batch_size, lr=p.segmenter_lr, fg_weight=p.segmenter_fg_weight,
+                             seed=cfg.train.seed,
                              work_dir=out.with_suffix(".work"), checkpoint_every=p.checkpoint_every, progress=progress)
     report = {"train_frames": len(train_frames), "size": p.segmenter_size, "width": p.segmenter_width,
               "steps": p.segmenter_steps, "batch_size": p.segmenter_batch_size}
