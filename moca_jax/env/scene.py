@@ -948,6 +948,11 @@ def scene_from_alfred(scene_dict: dict, where: str = "scene") -> Scene:
         raise SceneError(f"{where}.scene_num: {e}") from None
     poses = _need(scene_dict, "object_poses", list, where)
     by_name = {o.name: o for o in scene.objects if o.cls.pickupable}
+    names = [p.get("objectName") for p in poses if isinstance(p, dict)]
+    if names and not any(n in by_name for n in names):
+        raise SceneError(f"{where}.object_poses: none of its {len(names)} objects (e.g. {names[0]!r}) exist in "
+                         f"the simulator's {scene.floor_plan} with random_seed {seed}; this scene dict was not "
+                         f"written by this simulator (AI2-THOR scenes from ALFRED's own files are not loadable yet)")
     listed = set()
     moved = []
     for k, p in enumerate(poses):

@@ -309,3 +309,10 @@ def test_env_from_config():
     cfg.env.unseen_scenes = (10,)
     with pytest.raises(EnvError, match="env.unseen_scenes"):
         Env.from_config(cfg.env)
+
+
+def test_real_alfred_scene_dict_gives_one_clear_error(alfred_valid_root):
+    path = next(alfred_valid_root.glob("valid_seen/*/*/traj_data.json"))
+    traj = json.loads(path.read_text())
+    with pytest.raises(EnvError, match=r"object_poses: none of its .* not written by this simulator"):
+        Env(32).reset(traj)
