@@ -14,6 +14,7 @@ training order is a pure function of (seed, epoch), which makes resumed runs exa
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +34,10 @@ class Prepared:
     """The training and validation samples and how to batch them.
 
     `collate(samples, batch_size)` returns one padded batch in the contract's format
-    (docs/contracts.md §3), completing a short list with filler rows (`sample_valid` False)."""
+    (docs/contracts.md §3), completing a short list with filler rows (`sample_valid` False);
+    ordering and resume positions are the data package's `Batches` (a pure function of
+    (seed, epoch, step)). Training keeps MOCA's last, smaller batch (filler rows count nowhere
+    in the losses), so every step has the same B and divides over the devices."""
 
     root: Path
     vocab_path: Path
@@ -48,53 +52,129 @@ class Prepared:
     def valid_splits(self) -> tuple[str, ...]:
         return tuple(self.valid_samples)
 
-    # -- training: shuffled each epoch (MOCA's random.shuffle), the last partial batch dropped
-    # so every step has the same batch size and so divides over the devices.
+    def _batches(self, samples, batch_size: int, shuffle: bool):
+        from moca_jax.data.batching import Batches
+
+        return Batches(samples, batch_size, self.collate, seed=self.seed, shuffle=shuffle)
 
     def num_train_samples(self) -> int:
         return len(self.train_samples)
 
     def num_train_batches(self, batch_size: int) -> int:
-        return len(self.train_samples) // batch_size
-
-    def epoch_order(self, epoch: int) -> np.ndarray:
-        return np.random.default_rng([self.seed, epoch]).permutation(len(self.train_samples))
+        return len(self._batches(self.train_samples, batch_size, True)) if self.train_samples else 0
 
     def train_batches(self, epoch: int, batch_size: int, start: int = 0,
                       limit: int | None = None) -> Iterator[dict[str, np.ndarray]]:
-        """Batches `start, start+1, ... < limit` of the epoch's order."""
-        order = self.epoch_order(epoch)
-        stop = self.num_train_batches(batch_size)
-        if limit is not None:
-            stop = min(stop, limit)
-        for b in range(start, stop):
-            idx = order[b * batch_size:(b + 1) * batch_size]
-            yield self.collate([self.train_samples[i] for i in idx], batch_size)
-
-    # -- validation: in order, every sample once, the last batch completed with filler rows.
+        """Batches `start, start+1, ... < limit` of the epoch's order (MOCA reshuffles every
+        epoch)."""
+        stop = self.num_train_batches(batch_size) if limit is None else limit
+        it = self._batches(self.train_samples, batch_size, True).epoch(epoch, start)
+        try:
+            for _ in range(start, stop):
+                yield next(it)
+        finally:
+            it.close()  # stops the prefetch thread when an epoch is cut short
 
     def num_valid_batches(self, split: str, batch_size: int) -> int:
-        return -(-len(self.valid_samples[split]) // batch_size)
+        return len(self._batches(self.valid_samples[split], batch_size, False))
 
     def valid_batches(self, split: str, batch_size: int) -> Iterator[dict[str, np.ndarray]]:
-        samples = self.valid_samples[split]
-        for b in range(self.num_valid_batches(split, batch_size)):
-            yield self.collate(samples[b * batch_size:(b + 1) * batch_size], batch_size)
+        """Every sample once, in order; the last batch completed with filler rows."""
+        return self._batches(self.valid_samples[split], batch_size, False).epoch(0)
 
     def example_batch(self, batch_size: int) -> dict[str, np.ndarray]:
         """A batch of the right structure (for initialising the model)."""
-        return self.collate(self.train_samples[:batch_size], batch_size)
+        return self.collate(list(self.train_samples[:batch_size]), batch_size)
 
     def summary(self) -> str:
-        lines = [f"data root: {self.root}", f"vocabulary: {self.vocab_size} words ({self.vocab_path})",
+        lines = [f"data root: {self.root}",
+                 f"vocabulary: {self.vocab_size} words ({self.vocab_path})",
                  f"train samples: {len(self.train_samples)}"]
         lines += [f"{s} samples: {len(v)}" for s, v in self.valid_samples.items()]
         lines += [f"time {k}: {v:.1f} s" for k, v in self.timings.items()]
         return "\n".join(lines)
 
 
+def _workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+def _sim_data(cfg: Config, root: Path, progress: bool) -> None:
+    """Generate (or complete) the simulator dataset; a no-op when it is all there."""
+    from moca_jax.env.generate import GenerateError, generate_dataset
+
+    try:
+        generate_dataset(root, dict(cfg.data.sim_trajectories), cfg.data.sim_seed,
+                         workers=_workers(), frame_size=cfg.env.frame_size, progress=progress)
+    except GenerateError as e:
+        raise PipelineError(f"config key 'data.sim_trajectories': {e}") from None
+
+
+def _check_alfred_root(cfg: Config, root: Path, splits: Sequence[str]) -> None:
+    if not root.is_dir():
+        raise PipelineError(
+            f"config key 'data.root' is {str(root)!r}, which does not exist; with "
+            f"data.source='alfred' nothing is generated: extract ALFRED's json_2.1.0 there "
+            f"(e.g. tar -xJf json_2.1.0.tar.xz) or train on the simulator with --set data.source=sim")
+    missing = [s for s in splits if not (root / s).is_dir()]
+    if missing:
+        raise PipelineError(f"ALFRED root {str(root)!r} has no split folder {', '.join(missing)}; "
+                            f"expected <root>/<split>/<task>/<trial>/traj_data.json")
+
+
 def prepare(cfg: Config, progress: bool = True) -> Prepared:
-    raise NotImplementedError  # filled in once the data, perception and env packages land
+    """Build what is missing for `cfg` (see the module docstring) and return its samples."""
+    from moca_jax.data.batching import Collator, split_samples
+    from moca_jax.data.preprocess import VOCAB_FILE, options_from_config, preprocess_root
+    from moca_jax.data.schema import DataError
+
+    d = cfg.data
+    root = Path(d.root)
+    splits = (d.train_split, *d.valid_splits)
+    timings: dict[str, float] = {}
+
+    def stage(name: str, fn: Callable[[], Any]) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return fn()
+        except DataError as e:
+            raise PipelineError(str(e)) from None
+        finally:
+            timings[name] = time.perf_counter() - t0
+
+    if d.source == "sim":
+        stage("simulator data", lambda: _sim_data(cfg, root, progress))
+    else:
+        _check_alfred_root(cfg, root, splits)
+    pre = stage("preprocessing", lambda: preprocess_root(
+        root, d.splits_file or None, splits, progress=progress, vocab_from=d.vocab_from,
+        train_split=d.train_split, options=options_from_config(d)))
+
+    def encoder():
+        from moca_jax.perception.pretrain import ensure_encoder
+
+        return ensure_encoder(cfg)
+
+    weights = stage("encoder", encoder)
+
+    def features():
+        from moca_jax.perception.encoder import load_encoder
+        from moca_jax.perception.features import extract_features
+
+        enc = load_encoder(cfg.perception, path=weights)
+        return extract_features(cfg, root, splits, progress=progress, encoder=enc)
+
+    stage("features", features)
+    train = split_samples(d, pre.splits[d.train_split], train=True)
+    valid = {s: split_samples(d, pre.splits[s], train=False) for s in d.valid_splits}
+    if not train:
+        raise PipelineError(f"{root / d.train_split}: the training split has no annotations")
+    vocab_path = root / VOCAB_FILE  # written by preprocessing
+    if not vocab_path.is_file():
+        pre.vocab.save(vocab_path)
+    return Prepared(root=root, vocab_path=vocab_path, vocab_size=len(pre.vocab),
+                    train_samples=train, valid_samples=valid, collate=Collator.from_config(cfg),
+                    seed=cfg.train.seed, timings=timings)
 
 
 __all__ = ["PipelineError", "Prepared", "prepare"]

@@ -127,80 +127,95 @@ class Components:
 
     state: Any  # the TrainState, replicated over the mesh
     train_step: Callable  # (state, batch, key) -> (state, metrics); state donated
-    eval_step: Callable  # (params, batch) -> metrics (sums over the batch's valid rows)
+    eval_step: Callable  # (params, batch) -> metrics (means over the batch's real rows/steps)
     abstract_state: Any  # restore target for orbax
+    batch_keys: tuple[str, ...]  # the batch entries the steps read (the rest stay on the host)
+
+
+# Jitted steps per (computation-relevant config, vocab size, steps per epoch, devices): a
+# second run in the same process (a sweep, a resume, the tests) reuses the compiled steps.
+_STEP_CACHE: dict[tuple, tuple] = {}
+
+
+def _computation_key(cfg: Config) -> str:
+    d = _flatten(to_dict(cfg))
+    return json.dumps({k: v for k, v in d.items() if k not in RESUME_SAFE_KEYS
+                       and k.split(".")[0] not in RESUME_SAFE_SECTIONS}, sort_keys=True)
 
 
 def build_components(cfg: Config, vocab_size: int, steps_per_epoch: int,
-                     example_batch: dict[str, np.ndarray], mesh) -> Components:
-    """Initialise the model (shapes first with eval_shape, then the real arrays directly on the
-    mesh) and jit the train/eval steps with the batch sharded and the state replicated."""
+                     example_batch: dict[str, np.ndarray], mesh, *,
+                     initialise: bool = True) -> Components:
+    """Initialise the model directly on the mesh (replicated) and jit the train/eval steps with
+    the batch sharded along its first axis and the state replicated. `initialise=False` (a
+    resume) gives only the state's shapes, without compiling or running the initialiser."""
     from moca_jax.models import build_model
     from moca_jax.training import step as step_lib
 
-    model = build_model(cfg.model, vocab_size, train=True)
-    eval_model = build_model(cfg.model, vocab_size, train=False)
-    tx = step_lib.make_optimizer(cfg.train, steps_per_epoch)
     repl, batch_sh = sharding.replicated(mesh), sharding.batch_sharding(mesh)
-    init_key = jax.random.PRNGKey(cfg.train.seed)
+    keys = tuple(k for k in step_lib.BATCH_KEYS if k in example_batch)
+    cache_key = (_computation_key(cfg), vocab_size, steps_per_epoch, keys,
+                 tuple(d.id for d in mesh.devices.flat))
+    if cache_key not in _STEP_CACHE:
+        model = build_model(cfg.model, vocab_size, train=True)
+        tx = step_lib.make_optimizer(cfg.train, steps_per_epoch)
 
-    def init(key, batch):
-        p_key, d_key = jax.random.split(key)
-        variables = model.init({"params": p_key, "dropout": d_key}, batch)
-        return step_lib.TrainState.create(apply_fn=model.apply, params=variables["params"], tx=tx)
+        def init(batch):
+            return step_lib.TrainState.create(step_lib.init_params(model, batch, cfg.train.seed), tx)
 
-    example = {k: jnp.asarray(v) for k, v in example_batch.items()}
-    state = jax.jit(init, out_shardings=repl)(init_key, example)
-    abstract_state = sharding.abstract_like(state, mesh)
-
-    train_fn = step_lib.make_train_step(model, cfg)
-    eval_fn = step_lib.make_eval_step(eval_model, cfg)
-
-    def train_step(state, batch, key):
-        return train_fn(state, batch, jax.random.fold_in(key, state.step))
-
-    train_step = jax.jit(train_step, in_shardings=(repl, batch_sh, repl),
-                         out_shardings=(repl, repl), donate_argnums=(0,))
-    eval_step = jax.jit(eval_fn, in_shardings=(repl, batch_sh), out_shardings=repl)
-    return Components(state, train_step, eval_step, abstract_state)
+        _STEP_CACHE[cache_key] = (
+            jax.jit(init, out_shardings=repl),
+            jax.jit(step_lib.make_train_step(model, tx, cfg), in_shardings=(repl, batch_sh, repl),
+                    out_shardings=(repl, repl), donate_argnums=(0,)),
+            jax.jit(step_lib.make_eval_step(model, cfg), in_shardings=(repl, batch_sh),
+                    out_shardings=repl))
+    init, train_step, eval_step = _STEP_CACHE[cache_key]
+    example = {k: jnp.asarray(example_batch[k]) for k in keys}
+    state = init(example) if initialise else None
+    abstract = sharding.abstract_like(state if initialise else jax.eval_shape(init, example), mesh)
+    return Components(state, train_step, eval_step, abstract, keys)
 
 
 # ----------------------------------------------------------------------------------------------
 # validation
 
+# How each eval metric is averaged over a split: accuracies per step / interaction step, the
+# losses per sample (the per-batch means MOCA averages; our batches differ only in their last).
+_EVAL_WEIGHT = {"action_acc": "n_steps", "class_acc": "n_interact"}
+_EVAL_SUM = ("n_steps", "n_interact")
+
 
 def evaluate_split(comp: Components, state, prepared, split: str, batch_size: int, mesh,
                    progress: bool) -> dict[str, float]:
-    """Mean validation losses and accuracies over a split (filler rows excluded).
+    """Validation losses and accuracies over a split (filler rows excluded)."""
+    sums: dict[str, float] = {}
+    weights: dict[str, float] = {}
 
-    The eval step returns per-batch sums and counts (`*_sum`, `*_count`); dividing the totals
-    gives exact means over samples / steps, independent of how the split was batched."""
-    totals: dict[str, float] = {}
-    batches = prepared.valid_batches(split, batch_size)
-    bar = tqdm(batches, total=prepared.num_valid_batches(split, batch_size), leave=False,
+    def absorb(out, rows: float) -> None:
+        out = _to_float(jax.device_get(out))
+        for k, v in out.items():
+            if k in _EVAL_SUM:
+                sums[k] = sums.get(k, 0.0) + v
+                continue
+            w = out.get(_EVAL_WEIGHT[k], 0.0) if k in _EVAL_WEIGHT else rows
+            if w > 0:
+                sums[k] = sums.get(k, 0.0) + v * w
+                weights[k] = weights.get(k, 0.0) + w
+
+    bar = tqdm(prepared.valid_batches(split, batch_size),
+               total=prepared.num_valid_batches(split, batch_size), leave=False,
                desc=f"eval {split}", disable=not (progress and _is_primary()))
     pending = None
     for batch in bar:
-        out = comp.eval_step(state.params, sharding.shard_batch(batch, mesh))
+        rows = float(np.sum(batch["sample_valid"]))
+        out = comp.eval_step(state.params, sharding.shard_batch(
+            {k: batch[k] for k in comp.batch_keys}, mesh))
         if pending is not None:  # fetch one batch late, keeping the device busy
-            for k, v in jax.device_get(pending).items():
-                totals[k] = totals.get(k, 0.0) + float(v)
-        pending = out
+            absorb(*pending)
+        pending = (out, rows)
     if pending is not None:
-        for k, v in jax.device_get(pending).items():
-            totals[k] = totals.get(k, 0.0) + float(v)
-    return summarise_eval(totals)
-
-
-def summarise_eval(totals: dict[str, float]) -> dict[str, float]:
-    """{name_sum, name_count} -> {name: sum / count}; `loss` is the sum of the loss terms."""
-    out = {}
-    for key, value in totals.items():
-        if key.endswith("_sum"):
-            name = key[:-4]
-            count = totals.get(name + "_count", 0.0)
-            out[name] = value / count if count else float("nan")
-    return out
+        absorb(*pending)
+    return {k: (v / weights[k] if k in weights else v) for k, v in sums.items()}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -272,7 +287,8 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
                           f"{prepared.num_train_samples()} samples for batch size {t.batch_size}")
 
     comp = build_components(cfg, prepared.vocab_size, steps_per_epoch,
-                            prepared.example_batch(t.batch_size), mesh)
+                            prepared.example_batch(t.batch_size), mesh,
+                            initialise=resume_meta is None)
     ckpts = RunCheckpoints(run_dir)
     state = comp.state
     start_epoch, start_index = 0, 0
@@ -286,7 +302,8 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
         window, window_steps = resume_meta["window"], resume_meta["window_steps"]
     metrics = MetricsWriter(run_dir / "metrics.jsonl",
                             None if resume_meta is None else resume_meta["metrics_bytes"])
-    base_key = sharding.replicate(jax.random.PRNGKey(t.seed + 1), mesh)
+    # Dropout key of step s: fold_in(base_key, s) (inside the step).
+    base_key = sharding.replicate(jax.random.key(t.seed + 1), mesh)
     global_step = start_epoch * steps_per_epoch + start_index
 
     def latest_meta(epoch: int, index: int) -> dict:
@@ -344,8 +361,8 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
             index = first
             for batch in prepared.train_batches(epoch, t.batch_size, start=first,
                                                 limit=steps_per_epoch):
-                new_state, step_metrics = comp.train_step(
-                    state, sharding.shard_batch(batch, mesh), base_key)
+                batch = sharding.shard_batch({k: batch[k] for k in comp.batch_keys}, mesh)
+                new_state, step_metrics = comp.train_step(state, batch, base_key)
                 state, global_step, index = new_state, global_step + 1, index + 1
                 timer[1] += 1
                 flush(epoch, bar)  # the previous step's metrics: it has finished by now
@@ -401,5 +418,5 @@ def _epoch_line(epoch: int, epochs: int, record: dict, splits) -> str:
     return "  ".join(parts)
 
 
-__all__ = ["train", "learning_rate", "config_differences", "evaluate_split", "summarise_eval",
+__all__ = ["train", "learning_rate", "config_differences", "evaluate_split",
            "run_dir_for", "build_components", "Components", "ResumeError", "RESUME_SAFE_KEYS"]

@@ -112,7 +112,7 @@ def replicate(tree: Any, mesh: Mesh) -> Any:
 def abstract_like(tree: Any, mesh: Mesh) -> Any:
     """ShapeDtypeStructs of `tree`, replicated on `mesh` (a restore target for orbax)."""
     sh = replicated(mesh)
-    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype, sharding=sh), tree)
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sh), tree)
 
 
 __all__ = [

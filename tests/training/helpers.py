@@ -17,16 +17,21 @@ from moca_jax.pipeline import Prepared
 
 REPO = Path(__file__).resolve().parents[2]
 VOCAB_SIZE = 24
+# The reference run's settings on top of tiny_config (see conftest.uninterrupted).
+REFERENCE_OVERRIDES = ("train.log_every=3",)
 
 
 def tiny_config(tmp_path: Path, *overrides: str):
-    """configs/tiny.py with the run and cache folders under tmp_path; CPU-fast settings."""
+    """configs/tiny.py with the run and cache folders under tmp_path; CPU-fast settings.
+
+    One stream (`model.fpp=false`) halves the compile time; the loop does not depend on the
+    architecture (the ablation switches are checked end to end by `train.py` runs)."""
     return load_config(REPO / "configs" / "tiny.py", [
         f"train.runs_dir={tmp_path / 'runs'}",
         # One cache for the whole test session: later runs skip the compiles.
         f"train.compilation_cache={os.environ.get('MOCA_TEST_JAX_CACHE', tmp_path / 'jax_cache')}",
         "train.epochs=2", "train.batch_size=4", "train.log_every=2", "train.checkpoint_every=0",
-        "model.vis_dropout=0.3", *overrides])
+        "model.vis_dropout=0.3", "model.fpp=false", *overrides])
 
 
 def _sample(rng: np.random.Generator, T: int, feat_shape) -> dict:
@@ -56,9 +61,10 @@ def _collate(samples, batch_size: int, T: int, Lg: int = 6, Li: int = 10,
         "actions": np.zeros((B, T), np.int32), "length": np.zeros(B, np.int32),
         "interact": np.zeros((B, T), bool), "classes": np.zeros((B, T), np.int32),
         "subgoal": np.zeros((B, T), np.float32), "progress": np.zeros((B, T), np.float32),
-        "masks": np.zeros((B, T, mask_size, mask_size), bool),
         "sample_valid": np.zeros(B, bool),
     }
+    if mask_size:  # as the data package's Collator: gold masks only for model.ocl=false
+        out["masks"] = np.zeros((B, T, mask_size, mask_size), bool)
     for i, s in enumerate(samples):
         n, g, ins = len(s["actions"]), s["goal"], s["instr"]
         gi = g + ins
@@ -69,14 +75,15 @@ def _collate(samples, batch_size: int, T: int, Lg: int = 6, Li: int = 10,
         out["actions"][i, :n], out["length"][i] = s["actions"], n
         out["interact"][i, :n], out["classes"][i, :n] = s["interact"], s["classes"]
         out["subgoal"][i, :n], out["progress"][i, :n] = s["subgoal"], s["progress"]
-        out["masks"][i, :n, 2:5, 3:7] = s["interact"][:, None, None]
+        if mask_size:
+            out["masks"][i, :n, 2:5, 3:7] = s["interact"][:, None, None]
         out["sample_valid"][i] = True
     return out
 
 
 def synthetic_prepared(tmp_path: Path, n_train: int = 16, n_valid: int = 5, T: int = 8,
                        seed: int = 0, valid_offset: float = 0.0, feat_shape=(2, 2, 8),
-                       mask_size: int = 16) -> Prepared:
+                       mask_size: int = 0) -> Prepared:
     """A Prepared of random trajectories. `valid_offset` shifts valid_unseen's features, so
     its loss differs from valid_seen's (for the checkpoint-selection test)."""
     from moca_jax.data.vocab import SPECIALS, WordVocab
@@ -101,15 +108,20 @@ def strip_timings(records: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in drop} for r in records]
 
 
-def run_script(code: str, env_extra: dict | None = None, timeout: int = 300) -> str:
-    """Run Python code in a fresh interpreter (for forced device counts); returns stdout."""
+def start_script(code: str, env_extra: dict | None = None) -> subprocess.Popen:
+    """Start Python code in a fresh interpreter (for forced device counts)."""
     env = dict(os.environ, **(env_extra or {}))
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, timeout=timeout, cwd=REPO)
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+
+
+def finish_script(proc: subprocess.Popen, timeout: int = 600) -> str:
+    """Wait for a started script; its stdout, or an AssertionError with its stderr."""
+    out, err = proc.communicate(timeout=timeout)
     if proc.returncode:
-        raise AssertionError(f"subprocess failed ({proc.returncode}):\n{proc.stderr[-4000:]}")
-    return proc.stdout
+        raise AssertionError(f"subprocess failed ({proc.returncode}):\n{err[-4000:]}")
+    return out
 
 
 def load_params_npz(path: Path) -> dict[str, np.ndarray]:
@@ -123,5 +135,5 @@ def flat_params(params) -> dict[str, np.ndarray]:
     return {jax.tree_util.keystr(k): np.asarray(v) for k, v in leaves}
 
 
-__all__ = ["tiny_config", "synthetic_prepared", "strip_timings", "run_script", "flat_params",
+__all__ = ["REFERENCE_OVERRIDES", "tiny_config", "synthetic_prepared", "strip_timings", "start_script", "finish_script", "flat_params",
            "load_params_npz", "json"]

@@ -26,14 +26,6 @@ class Kill(Exception):
     """Stands for a kill -9: training stops wherever it is, nothing is saved."""
 
 
-@pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("uninterrupted")
-    cfg = tiny_config(tmp, "train.log_every=3")
-    run = loop.train(cfg, tmp / "run", progress=False, prepared=synthetic_prepared(tmp))
-    return cfg, run
-
-
 def test_run_folder_contents(uninterrupted):
     cfg, run = uninterrupted
     for name in ("config.json", "vocab.json", "metrics.jsonl"):

@@ -6,16 +6,15 @@ import json
 
 import numpy as np
 
-from moca_jax.training import loop
 from moca_jax.training.checkpoints import RunCheckpoints, read_metrics
 
-from .helpers import flat_params, run_script, synthetic_prepared, tiny_config
+from .helpers import finish_script, flat_params
 
 FOUR_DEVICES = """
 import json, sys
 from pathlib import Path
 import jax, numpy as np
-from tests.training.helpers import tiny_config, synthetic_prepared
+from tests.training.helpers import REFERENCE_OVERRIDES, tiny_config, synthetic_prepared
 from moca_jax.training import loop, sharding
 
 assert jax.device_count() == 4, jax.devices()
@@ -30,7 +29,7 @@ try:  # 6 rows do not split over 4 devices: one clear error before anything is b
     bad = "no error"
 except ValueError as e:
     bad = str(e)
-loop.train(tiny_config(tmp), tmp / "run", progress=False, prepared=prepared)
+loop.train(tiny_config(tmp, *REFERENCE_OVERRIDES), tmp / "run", progress=False, prepared=prepared)
 print(json.dumps({"shards": shards, "bad": bad}))
 """
 
@@ -43,24 +42,21 @@ def _params(run):
         ckpts.close()
 
 
-def test_four_cpu_devices_equal_one(tmp_path):
-    four = tmp_path / "four"
-    four.mkdir()
-    out = run_script(FOUR_DEVICES.replace("sys.argv[1]", repr(str(four))),
-                     {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
+def test_four_cpu_devices_equal_one(uninterrupted, four_devices):
+    _, one = uninterrupted
+    proc, tmp_path = four_devices  # started by conftest, in parallel with the reference run
+    out = finish_script(proc)
     info = json.loads(out.strip().splitlines()[-1])
     assert set(info["shards"].values()) == {1}  # every array split 4 ways along the batch
     assert "does not divide over the 4 devices" in info["bad"] and "train.batch_size" in info["bad"]
 
-    one = tmp_path / "one"
-    one.mkdir()
-    loop.train(tiny_config(one), one / "run", progress=False, prepared=synthetic_prepared(one))
-
-    p1, p4 = _params(one / "run"), _params(four / "run")
+    p1, p4 = _params(one), _params(tmp_path / "run")
     assert p1.keys() == p4.keys()
+    # 8 Adam steps of lr 1e-3 move a weight by at most 8e-3; summation order across devices
+    # differs, and Adam's normalisation amplifies it where a gradient is near zero.
     for k in p1:
-        np.testing.assert_allclose(p4[k], p1[k], rtol=2e-4, atol=2e-5, err_msg=k)
-    m1, m4 = read_metrics(one / "run"), read_metrics(four / "run")
+        np.testing.assert_allclose(p4[k], p1[k], rtol=1e-3, atol=2e-4, err_msg=k)
+    m1, m4 = read_metrics(one), read_metrics(tmp_path / "run")
     assert [r["step"] for r in m1] == [r["step"] for r in m4]
     for a, b in zip(m1, m4):
         if a["kind"] == "train":
