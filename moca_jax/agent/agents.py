@@ -18,8 +18,8 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from moca_jax.alfred_spec import (ACTION_TO_ID, ACTION_VOCAB, CLASSES, LOW_ACTIONS, MAX_SUBGOALS,
-                                  STOP, has_interaction)
+from moca_jax.alfred_spec import (ACTION_TO_ID, ACTION_VOCAB, CLASSES, FRAME_SIZE, LOW_ACTIONS,
+                                  MAX_SUBGOALS, STOP, has_interaction)
 from moca_jax.agent import evasion
 from moca_jax.agent.ocl import IAState, empty_mask, predicted_mask, select_instance
 
@@ -87,7 +87,9 @@ def expert_action(traj: dict, k: int, obs) -> tuple[str, np.ndarray | None]:
 
         import cv2
 
-        rle_mask = rle.decode(low["discrete_action"]["args"]["mask"])
+        # RLE masks are stored at the size the trajectory was rendered at (ALFRED: 300)
+        size = int(traj.get("sim", {}).get("frame_size", FRAME_SIZE))
+        rle_mask = rle.decode(low["discrete_action"]["args"]["mask"], size)
         h, w = _frame_hw(obs)
         if rle_mask.shape != (h, w):
             rle_mask = cv2.resize(rle_mask.astype(np.uint8), (w, h),

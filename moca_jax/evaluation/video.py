@@ -3,8 +3,7 @@
 Each frame is the view the agent decided on, with the chosen interaction mask tinted and
 outlined, and a caption: the goal, the current step instruction (the subgoal the agent is on:
 the model's subgoal monitor, the expert's plan), the predicted and executed action, the
-predicted class, and the step's outcome. Written as GIF through the simulator's show tool when
-it offers a GIF writer, else as MP4 (OpenCV).
+predicted class, and the step's outcome. Drawn and written (GIF) with the simulator's show tool.
 """
 
 from __future__ import annotations
@@ -24,17 +23,15 @@ _FPS = 4
 
 def draw_frame(rgb: np.ndarray, mask: np.ndarray | None, lines: Sequence[str]) -> np.ndarray:
     """The frame (RGB uint8) with the mask drawn on it and a caption panel below."""
+    from moca_jax.env.show import draw_mask
+
     img = np.asarray(rgb, np.uint8)
     scale = max(1, int(np.ceil(_MIN_SIDE / img.shape[0])))
     img = cv2.resize(img, (img.shape[1] * scale, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
     if mask is not None and np.asarray(mask).any():
         m = cv2.resize(np.asarray(mask, np.uint8), (img.shape[1], img.shape[0]),
                        interpolation=cv2.INTER_NEAREST).astype(bool)
-        tint = img.copy()
-        tint[m] = (0.5 * tint[m] + 0.5 * np.array([0, 255, 0])).astype(np.uint8)
-        img = tint
-        contours, _ = cv2.findContours(m.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        cv2.drawContours(img, contours, -1, (255, 255, 0), 1)
+        img = draw_mask(img, m)
     width = img.shape[1]
     wrapped = [w for line in lines for w in (textwrap.wrap(line, max(20, width // 7)) or [""])]
     panel = np.full((14 * len(wrapped) + 8, width, 3), 255, np.uint8)
@@ -50,28 +47,10 @@ def _pad_to(frames: list[np.ndarray]) -> list[np.ndarray]:
 
 
 def write_video(frames: list[np.ndarray], path: Path) -> Path:
-    """GIF via moca_jax.env.show if it has a GIF writer, else MP4; returns the written path."""
-    frames = _pad_to(frames)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        from moca_jax.env import show  # the simulator's GIF writer, when present
+    """A looping GIF (the simulator's writer, atomic); returns its path."""
+    from moca_jax.env.show import write_gif
 
-        writer = getattr(show, "write_gif", None)
-    except ImportError:
-        writer = None
-    if writer is not None:
-        out = path.with_suffix(".gif")
-        writer(frames, out)
-        return out
-    out = path.with_suffix(".mp4")
-    tmp = out.with_name(out.stem + ".tmp.mp4")
-    h, w = frames[0].shape[:2]
-    vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), _FPS, (w, h))
-    for f in frames:
-        vw.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    vw.release()
-    tmp.replace(out)
-    return out
+    return write_gif(path.with_suffix(".gif"), _pad_to(frames), fps=_FPS)
 
 
 class EpisodeVideo:

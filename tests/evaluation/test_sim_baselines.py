@@ -1,0 +1,70 @@
+"""The baselines on the real simulator: the expert scores 100 %, the random agent runs; the CLI."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from moca_jax.config import Config
+from moca_jax.evaluation.runner import evaluate, load_records
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def sim_root(tmp_path_factory):
+    from moca_jax.env.generate import generate_dataset
+
+    root = tmp_path_factory.mktemp("sim")
+    generate_dataset(root, {"valid_seen": 3, "valid_unseen": 2}, seed=0, frame_size=64, progress=False)
+    return root
+
+
+def cfg(max_steps=400):
+    c = Config()
+    c.env.frame_size = 64
+    c.eval.max_steps = max_steps
+    return c
+
+
+def test_expert_scores_100_percent(sim_root, tmp_path):
+    res = evaluate(cfg(), agent="expert", data_root=sim_root, splits=["valid_seen", "valid_unseen"],
+                   out_dir=tmp_path / "e", progress=False, batch_episodes=2)
+    for split in ("valid_seen", "valid_unseen"):
+        m = res[split]["all"]
+        assert m["episodes"] > 0 and m["errors"] == 0
+        assert m["success_rate"] == 1.0 and m["goal_condition_rate"] == 1.0
+        assert m["plw_success_rate"] == pytest.approx(1.0, abs=1e-4)
+        assert m["plw_goal_condition_rate"] == pytest.approx(1.0, abs=1e-4)
+        for r in load_records(tmp_path / "e", split):
+            assert r["steps"] == r["path_len_weight"] and r["end_reason"] == "stop"
+
+
+def test_random_agent_runs(sim_root, tmp_path):
+    res = evaluate(cfg(40), agent="random", data_root=sim_root, splits=["valid_seen"],
+                   out_dir=tmp_path / "r", progress=False)
+    m = res["valid_seen"]["all"]
+    assert m["errors"] == 0 and 0.0 <= m["goal_condition_rate"] <= 1.0
+    recs = load_records(tmp_path / "r", "valid_seen")
+    assert all(r["end_reason"] in ("max_fails", "max_steps") for r in recs)
+    assert all(r["fails"] == 10 or r["steps"] == 40 for r in recs)
+
+
+def test_cli_expert_subgoals_and_export(sim_root, tmp_path, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(REPO))
+    import evaluate as cli
+
+    out = tmp_path / "cli"
+    rc = cli.main(["--agent", "expert", "--data", str(sim_root), "--split", "valid_unseen", "--subgoals",
+                   "--set", "env.frame_size=64", "--out", str(out), "--no-progress", "--max-episodes", "1",
+                   "--export-actions", str(tmp_path / "actions.json"), "--video", "1"])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "Valid Unseen Task" in text and "100.00 (100.00)" in text and "GotoLocation" in text
+    dump = json.loads((tmp_path / "actions.json").read_text())
+    assert set(dump) == {"valid_unseen"} and len(dump["valid_unseen"]) == len(load_records(out, "valid_unseen"))
+    assert len(list((out / "videos").iterdir())) == 1
+    # a bad request is one clear message, exit code 2
+    assert cli.main(["--agent", "expert", "--data", str(tmp_path / "missing"), "--no-progress"]) == 2
+    assert "does not exist" in capsys.readouterr().err
