@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 from moca_jax.data import schema
 from moca_jax.data.augment import augment_frames
-from moca_jax.data.features import FeatureStore
+from moca_jax.data.features import FeatureError, FeatureStore
 from moca_jax.perception.encoder import FrozenEncoder, load_encoder, resize_frames
 from moca_jax.perception.frames import replay
 
@@ -68,9 +68,9 @@ def _frames_array(frames: list, where: str, expected: int) -> np.ndarray:
 
 
 def _no_frames(traj: dict, frame_size: int):
-    raise RuntimeError(f"trajectory {traj.get('task_id')!r}: an ALFRED data root has no frames to re-render; "
-                       "convert ALFRED's feat_conv.pt into features/orig.npy with "
-                       "`python -m moca_jax.perception convert-feat PATH.pt OUT.npy`")
+    raise FeatureError(f"trajectory {traj.get('task_id')!r}: an ALFRED data root has no frames to re-render; "
+                       "convert ALFRED's feat_conv.pt into <traj>/features/orig.npy with "
+                       "`python -m moca_jax.perception convert-feat PATH.pt OUT.npy --length T+1`")
 
 
 def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequence[str] | None = None,
@@ -101,7 +101,8 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
         for ref in schema.iter_split(root, split_file, split):
             store = FeatureStore(ref.dir)
             variants = split_variants(cfg, split)
-            todo = [v for v in variants if not store.has(v, key)]
+            # ALFRED's features cannot be re-made here: any existing file is taken as it is.
+            todo = [v for v in variants if not store.has(v, None if cfg.data.source == "alfred" else key)]
             done_files += len(variants) - len(todo)
             if not todo:
                 continue

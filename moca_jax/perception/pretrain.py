@@ -32,7 +32,7 @@ import flax.linen as nn
 from moca_jax.alfred_spec import CLASSES
 from moca_jax.config import to_dict
 from moca_jax.data.schema import atomic_write_json
-from moca_jax.perception.convert import save_variables
+from moca_jax.perception.convert import WeightsError, save_variables
 from moca_jax.perception.frames import Frame, class_map, sample_frames
 from moca_jax.perception.resnet import ResNet18, init_variables, normalize, output_grid
 
@@ -83,8 +83,9 @@ def collect(cfg, split: str, max_frames: int, *, frame_source=None, progress: bo
 
     root = Path(cfg.data.root)
     if cfg.data.source != "sim" and frame_source is None:
-        raise ValueError(f"data.source={cfg.data.source!r}: perception learns from simulator frames; "
-                         "set perception.encoder_weights / segmenter_weights to existing weights instead")
+        raise WeightsError(f"data.source={cfg.data.source!r}: the default perception weights are learned from "
+                           "simulator frames; set perception.encoder_weights (e.g. a converted torchvision "
+                           "ResNet-18) and perception.segmenter_weights to existing files")
     it = sample_frames(root, split, max_frames=max_frames, stride=cfg.perception.frame_stride,
                        frame_size=cfg.env.frame_size, splits_file=cfg.data.splits_file, seed=cfg.data.sim_seed,
                        frame_source=frame_source)
