@@ -322,6 +322,8 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
             "which": which, "data_root": str(data_root), "out_dir": str(out_dir),
             "video_keys": video_keys, "env_factory": env_factory}
 
+    if pending:
+        _preflight(spec, pending[0][0])
     n_total = sum(len(g) for g in pending)
     bar = tqdm(total=n_total, desc=f"evaluate {agent}", unit="ep", disable=not progress or n_total == 0)
     t0 = time.time()
@@ -353,6 +355,23 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
         "seconds_now": elapsed, "complete": limit == len(pending),
         "config": to_dict(cfg)})
     return results
+
+
+def _preflight(spec: dict, item: WorkItem) -> None:
+    """Set up the first pending episode here, so that data the simulator cannot run (e.g.
+    ALFRED's own scenes, which need AI2-THOR) is one clear error, not a table of failures."""
+    import importlib
+
+    module, _, name = spec["env_factory"].partition(":")
+    env = getattr(importlib.import_module(module), name)(frame_size=from_dict(spec["cfg"]).env.frame_size)
+    path = Path(spec["data_root"]) / item.split / item.task
+    traj = load_traj(spec["data_root"], item.split, item.task)
+    try:
+        env.reset(traj)
+    except Exception as exc:  # noqa: BLE001
+        raise EvalError(f"{path}: the simulator cannot set up this episode ({type(exc).__name__}: {exc}); "
+                        "evaluation needs trajectories the simulator generated "
+                        "(python -m moca_jax.env generate)") from exc
 
 
 def _run_tagged(arg):

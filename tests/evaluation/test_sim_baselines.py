@@ -68,3 +68,12 @@ def test_cli_expert_subgoals_and_export(sim_root, tmp_path, capsys, monkeypatch)
     # a bad request is one clear message, exit code 2
     assert cli.main(["--agent", "expert", "--data", str(tmp_path / "missing"), "--no-progress"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_alfred_scenes_are_one_clear_error(alfred_valid_root, tmp_path):
+    """ALFRED's own trajectories need AI2-THOR: one error naming the file, not 820 failures."""
+    from moca_jax.evaluation.runner import EvalError
+
+    with pytest.raises(EvalError, match=r"valid_seen/.*cannot set up"):
+        evaluate(cfg(), agent="expert", data_root=alfred_valid_root, splits=["valid_seen"],
+                 out_dir=tmp_path / "a", progress=False)
