@@ -6,10 +6,11 @@ import copy
 import json
 import re
 
+import numpy as np
 import pytest
 
 from moca_jax.data import schema
-from moca_jax.data.schema import DataError, iter_split, load_splits, load_traj, save_traj
+from moca_jax.data.schema import DataError, iter_split, load_splits, load_traj, save_traj, validate_traj
 
 from tests.data.synth import make_traj, write_root
 
@@ -158,3 +159,38 @@ def test_alfred_test_split_loads(alfred_valid_root, alfred_splits_file, tmp_path
     real = ref.load()
     test = {k: real[k] for k in ("task_id", "scene", "turk_annotations")}
     assert schema.is_test_format(load_traj(_write(tmp_path, test)))
+
+
+def _paths(obj, prefix=()):
+    """Every (container, key) position of a JSON tree."""
+    items = obj.items() if isinstance(obj, dict) else enumerate(obj) if isinstance(obj, list) else ()
+    for k, v in items:
+        yield prefix + (k,)
+        yield from _paths(v, prefix + (k,))
+
+
+def test_any_corruption_is_a_data_error_or_harmless(tmp_path, traj):
+    """Deleting or retyping any single field never crashes the reader or the preprocessing with
+    anything but a DataError (the one clear error a user should see)."""
+    from moca_jax.data.preprocess import numericalize
+    from moca_jax.data.vocab import WordVocab
+
+    rng = np.random.default_rng(0)
+    positions = [p for p in _paths(traj) if "mask" not in p or len(p) <= p.index("mask") + 2]
+    vocab = WordVocab.build([])
+    for k in rng.permutation(len(positions))[:300]:
+        bad = copy.deepcopy(traj)
+        *parent, key = positions[k]
+        node = bad
+        for p in parent:
+            node = node[p]
+        if isinstance(node, dict) and rng.random() < 0.5:
+            del node[key]
+        else:
+            node[key] = [None, "x", -1, 2.5, [], {}, True][int(rng.integers(7))]
+        try:
+            loaded = validate_traj(bad, "t.json")
+            if "plan" in loaded:
+                numericalize(loaded, 0, vocab, source="t.json")
+        except DataError as e:
+            assert str(e).startswith("t.json: "), e
