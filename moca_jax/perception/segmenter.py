@@ -236,11 +236,14 @@ class Segmenter:
         if frames.shape[1:3] != (self.size, self.size):
             frames = np.stack([cv2.resize(f, (self.size, self.size), interpolation=cv2.INTER_AREA) for f in frames])
         outs = []
-        for s in range(0, len(frames), self.batch_size):
-            chunk = frames[s:s + self.batch_size]
+        # Pad to a power of two up to batch_size: one frame (the agent's case) costs one frame,
+        # and the number of compiled shapes stays small.
+        rows = min(self.batch_size, 1 << max(0, (len(frames) - 1).bit_length()))
+        for s in range(0, len(frames), rows):
+            chunk = frames[s:s + rows]
             k = len(chunk)
-            if k < self.batch_size:
-                chunk = np.concatenate([chunk, np.zeros((self.batch_size - k, *chunk.shape[1:]), np.uint8)])
+            if k < rows:
+                chunk = np.concatenate([chunk, np.zeros((rows - k, *chunk.shape[1:]), np.uint8)])
             outs.append([np.asarray(o)[:k] for o in self._predict(self.params, chunk)])
         return tuple(np.concatenate(parts) for parts in zip(*outs))
 

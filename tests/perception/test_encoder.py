@@ -141,3 +141,19 @@ def test_bad_state_dicts_are_clear(tmp_path):
     except ImportError:
         with pytest.raises(convert.WeightsError, match="pip install torch"):
             convert.read_weights_file(pt)
+
+
+def test_cli_conversions(tmp_path, capsys):
+    from moca_jax.perception.__main__ import main
+
+    np.savez(tmp_path / "sd.npz", **random_state_dict())
+    assert main(["convert-weights", str(tmp_path / "sd.npz"), str(tmp_path / "enc.npz")]) == 0
+    variables, meta = convert.load_encoder_variables(tmp_path / "enc.npz")
+    assert meta["width"] == WIDTH and meta["format"] == convert.FORMAT
+    np.save(tmp_path / "feat.npy", np.zeros((3, 8, 2, 2), np.float32))
+    assert main(["convert-feat", str(tmp_path / "feat.npy"), str(tmp_path / "orig.npy"), "--length", "2"]) == 0
+    assert np.load(tmp_path / "orig.npy").shape == (2, 2, 2, 8)
+    assert main(["convert-weights", str(tmp_path / "missing.npz"), str(tmp_path / "x.npz")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--help"])
