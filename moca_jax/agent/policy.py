@@ -16,6 +16,8 @@ gives the same result per episode.
 
 from __future__ import annotations
 
+import functools
+import json
 from pathlib import Path
 from typing import Sequence
 
@@ -53,29 +55,38 @@ def _select_rows(active, new, old):
     return jax.tree_util.tree_map(pick, new, old)
 
 
+@functools.lru_cache(maxsize=8)
+def _compiled(model_cfg_json: str, vocab_size: int):
+    """(model, jitted encode, jitted step) per model config: every policy of the same model in a
+    process (the task and subgoal agents, a sweep's evaluations) shares the compiled code."""
+    from moca_jax.config import ModelConfig, from_dict
+    from moca_jax.models import MOCA, build_model
+
+    model = build_model(from_dict(json.loads(model_cfg_json), ModelConfig, "model."), vocab_size, train=False)
+
+    def encode(variables, batch):
+        return model.apply(variables, batch, method=MOCA.encode)
+
+    def step(variables, enc, carry, feats, prev, active):
+        new_carry, out = model.apply(variables, enc, carry, feats, prev, method=MOCA.decode_step)
+        return _select_rows(active, new_carry, carry), out
+
+    return model, jax.jit(encode), jax.jit(step)
+
+
 class ModelPolicy:
     """A trained MOCA as the agent's `Policy` (moca_jax.agent.agents)."""
 
     def __init__(self, cfg, vocab, params, encoder, *, rows: int):
-        from moca_jax.models import MOCA, build_model
+        from moca_jax.config import to_dict
 
         self.cfg = cfg
         self.vocab = vocab
         self.encoder = encoder
         self.rows = rows  # fixed batch: a short last group is padded, so one compile serves all
-        self.model = build_model(cfg.model, len(vocab), train=False)
+        key = json.dumps(to_dict(cfg.model), sort_keys=True)
+        self.model, self._encode, self._step = _compiled(key, len(vocab))
         self.variables = {"params": jax.tree_util.tree_map(jnp.asarray, params)}
-        model = self.model
-
-        def encode(variables, batch):
-            return model.apply(variables, batch, method=MOCA.encode)
-
-        def step(variables, enc, carry, feats, prev, active):
-            new_carry, out = model.apply(variables, enc, carry, feats, prev, method=MOCA.decode_step)
-            return _select_rows(active, new_carry, carry), out
-
-        self._encode = jax.jit(encode)
-        self._step = jax.jit(step)
 
     def _records(self, episodes: Sequence[Episode]) -> list[dict]:
         """pp records of the episodes' annotations (language only: the agent needs no plan)."""

@@ -1,31 +1,21 @@
 """The jitted batched model step: lockstep rows equal single episodes; masked rows keep state."""
 
-from pathlib import Path
-
-import jax
 import numpy as np
 import pytest
 
 from moca_jax.agent.agents import Episode
 from moca_jax.agent.policy import ModelPolicy, language_batch
-from moca_jax.config import load_config
-from moca_jax.data.preprocess import numericalize
-from moca_jax.data.vocab import WordVocab
-
+from tests.agent.tiny_model import FEAT, tiny_model
 from tests.evaluation.fakes import make_traj
-
-REPO = Path(__file__).resolve().parents[2]
-FEAT = (2, 2, 8)
 
 
 class PixelEncoder:
-    """A stand-in frozen encoder: (N, H, W, 3) uint8 -> (N, 2, 2, 8), deterministic."""
+    """A stand-in frozen encoder: (N, H, W, 3) uint8 -> (N, 1, 1, 64), deterministic."""
 
     def encode(self, frames):
         f = np.asarray(frames, np.float32) / 255.0
-        n, h, w, _ = f.shape
-        pooled = f.reshape(n, 2, h // 2, 2, w // 2, 3).mean(axis=(2, 4))  # (n, 2, 2, 3)
-        return np.concatenate([pooled, pooled ** 2, pooled[..., :2] * 0.5], -1)
+        n = len(f)
+        return np.tile(f.reshape(n, 1, 1, -1)[..., :32], (1, 1, 1, 2)) * np.linspace(0.5, 1.5, 64, dtype=np.float32)
 
 
 def traj(task_id, goal, steps):
@@ -36,24 +26,9 @@ def traj(task_id, goal, steps):
 
 @pytest.fixture(scope="module")
 def setup():
-    cfg = load_config(REPO / "configs" / "tiny.py", ["data.lang_buckets=16,32"])
+    cfg, vocab, params = tiny_model()
     eps = [Episode(traj("a", "put the apple in the fridge", ["walk to the fridge"]), 0, "a"),
            Episode(traj("b", "look at the mug", ["turn left and walk ahead to the table now"]), 0, "b")]
-    words = "put the apple in fridge walk to look at mug turn left and ahead table now".split()
-    vocab = WordVocab.build([words])
-    from moca_jax.models import build_model
-
-    model = build_model(cfg.model, len(vocab), train=False)
-    recs = [numericalize(e.traj, 0, vocab, test=True) for e in eps]
-    batch = language_batch(recs, cfg.data.lang_buckets)
-    feats, prev = np.zeros((2, *FEAT), np.float32), np.full(2, -1, np.int32)
-
-    def init(m, batch, feats, prev):  # the agent's two methods create every parameter: no scan
-        enc = m.encode(batch)
-        return m.decode_step(enc, enc["carry"], feats, prev)
-
-    rngs = {"params": jax.random.PRNGKey(0), "dropout": jax.random.PRNGKey(1)}
-    params = jax.jit(lambda r: model.init(r, batch, feats, prev, method=init))(rngs)["params"]
     return cfg, vocab, params, eps
 
 

@@ -1,29 +1,21 @@
 """The model agent through the whole runner: a run folder (config, vocab, orbax checkpoint,
 encoder weights) with random weights, evaluated on the fake env with oracle masks."""
 
-import json
-from pathlib import Path
-
 import jax
-import numpy as np
 import pytest
 
-from moca_jax.config import load_config, read_config_json, save_config
+from moca_jax.config import read_config_json, save_config
 from moca_jax.evaluation.runner import evaluate, load_records
 
+from tests.agent.tiny_model import FEAT, tiny_model
 from tests.evaluation.fakes import make_traj, write_dataset
-
-REPO = Path(__file__).resolve().parents[2]
 PLAN = [("MoveAhead_25", 0), ("PickupObject", 1), ("RotateLeft_90", 2), ("PutObject", 3)]
 HIGH = ["GotoLocation", "PickupObject", "GotoLocation", "PutObject"]
 
 
 @pytest.fixture(scope="module")
 def run_and_data(tmp_path_factory):
-    from moca_jax.agent.policy import language_batch
-    from moca_jax.data.preprocess import annotation_tokens
-    from moca_jax.data.vocab import WordVocab
-    from moca_jax.models import build_model
+    """A run folder as train.py writes it, with the shared tiny random model."""
     from moca_jax.perception.convert import save_variables
     from moca_jax.perception.encoder import random_encoder
     from moca_jax.training.checkpoints import RunCheckpoints
@@ -35,30 +27,18 @@ def run_and_data(tmp_path_factory):
                                           "high_descs": ["walk"] * 4}] * 2
     data = write_dataset(tmp / "data", {"valid_seen": trajs})
 
+    tiny_cfg, vocab, params = tiny_model()
     enc = random_encoder(32, width=8, batch_size=1)
+    assert enc.feature_shape == FEAT
     weights = save_variables(tmp / "encoder.npz", jax.device_get(enc.variables), {"width": 8})
-    cfg = load_config(REPO / "configs" / "tiny.py", [f"perception.encoder_weights={weights}",
-                                                    "perception.image_size=32", "env.frame_size=16",
-                                                    "eval.mask_generator=oracle", "eval.max_steps=6"])
+    cfg = tiny_cfg.replace(f"perception.encoder_weights={weights}", "perception.image_size=32",
+                           "env.frame_size=16", "eval.mask_generator=oracle", "eval.max_steps=6")
     run = tmp / "run"
     run.mkdir()
     save_config(cfg, run / "config.json")
-    vocab = WordVocab.build([annotation_tokens(t["turk_annotations"]["anns"][0])[0] for t in trajs] + [["walk"]])
     vocab.save(run / "vocab.json")
-    model = build_model(cfg.model, len(vocab), train=False)
-    h, w, C = enc.feature_shape
-    rec = {"num": {"lang_goal": [4, 5, 2], "lang_instr": [[6], [3]]}}
-    batch = language_batch([rec], cfg.data.lang_buckets)
-
-    def init(m, batch, feats, prev):
-        e = m.encode(batch)
-        return m.decode_step(e, e["carry"], feats, prev)
-
-    params = jax.jit(lambda r: model.init(r, batch, np.zeros((1, h, w, C), np.float32),
-                                          np.full(1, -1, np.int32), method=init))(
-        {"params": jax.random.PRNGKey(0), "dropout": jax.random.PRNGKey(1)})["params"]
     ck = RunCheckpoints(run)
-    ck.save("best_seen", 0, jax.device_get(params), {"epoch": 0})
+    ck.save("best_seen", 0, params, {"epoch": 0})
     ck.close()
     return run, data
 
