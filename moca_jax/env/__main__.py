@@ -60,7 +60,8 @@ def _cmd_generate(args) -> int:
 def _cmd_replay(args) -> int:
     from moca_jax.env.generate import replay_dataset
 
-    res = replay_dataset(args.root, args.split, frame_size=args.frame_size, progress=not args.quiet)
+    res = replay_dataset(args.root, args.split, frame_size=args.frame_size, progress=not args.quiet,
+                         workers=args.workers)
     rows = [k for k in spec.TASK_TYPES if k in res] + ["all"]
     w = max(len(r) for r in rows)
     print(f"{'task type':<{w}}  episodes  success  goal-cond")
@@ -115,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--split", default="valid_unseen", help="split to replay (default valid_unseen)")
     r.add_argument("--frame-size", type=int, default=spec.FRAME_SIZE, help="render size (default 300)")
     r.add_argument("--json", default="", help="also write the results to this JSON file")
+    r.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(fn=_cmd_replay)
 

@@ -14,6 +14,7 @@ Frames are not stored: the simulator re-renders them deterministically from the 
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
@@ -73,21 +74,22 @@ def _valid_existing(path: Path) -> bool:
         return False
 
 
+_WORKER_ENV = None  # one Env per process, reused across its jobs
+
+
 def _job(args):
     out_dir, split, index, seed, frame_size = args
-    # One Env per worker process, reused across its jobs (building it compiles nothing, but
-    # saves re-allocating the frame buffers).
     global _WORKER_ENV
-    try:
-        env = _WORKER_ENV
-    except NameError:
-        env = None
+    env = _WORKER_ENV
     from moca_jax.env import env as envlib
 
     if env is None or env.frame_size != frame_size:
         env = _WORKER_ENV = envlib.Env(frame_size=frame_size)
     rel, traj = make_trajectory(split, index, seed, frame_size, env=env)
-    _write_json_atomic(Path(out_dir) / split / rel / TRAJ_FILE, traj)
+    target = Path(out_dir) / split / rel / TRAJ_FILE
+    for stale in target.parent.glob(f"{TRAJ_FILE}.tmp*"):  # left by a crashed earlier run
+        stale.unlink(missing_ok=True)
+    _write_json_atomic(target, traj)
     return split, index, rel
 
 
@@ -132,7 +134,9 @@ def generate_dataset(out_dir, counts: dict[str, int], seed: int, workers: int = 
                 locations[split, i] = rel
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            # spawn, not fork: the caller may have started JAX's threads (the training pipeline)
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
                 for split, i, rel in pool.map(_job, todo, chunksize=max(1, len(todo) // (8 * workers))):
                     locations[split, i] = rel
                     bar.update(1)
@@ -190,26 +194,46 @@ def iter_split_trajs(root, split: str):
         yield rel, traj
 
 
-def replay_traj(env, traj: dict) -> dict:
-    """Replay a trajectory's expert low actions from its initial state, with its own masks."""
+def replay_traj(env, traj: dict, render_nav: bool = True) -> dict:
+    """Replay a trajectory's expert low actions from its initial state, with its own masks.
+
+    Also checks ALFRED's subgoal criterion (`Env.subgoal_satisfied`) right after the last low
+    action of every manipulation subgoal (GotoLocation is MOCA's visibility-dependent
+    criterion, not a property of the plan, so it is not checked here).
+    `render_nav=False` applies navigation actions to the world directly, which is what
+    Env.step does for them, without rendering the frame in between (a faster check; the next
+    interaction renders its frame as usual).
+    """
     env.reset(traj)
     size = env.frame_size
-    failures = []
-    for t, la in enumerate(traj["plan"]["low_actions"]):
+    low = traj["plan"]["low_actions"]
+    high = traj["plan"]["high_pddl"]
+    failures, subgoal_failures = [], []
+    stored = int(traj.get("sim", {}).get("frame_size", spec.FRAME_SIZE))
+    for t, la in enumerate(low):
         action = la["discrete_action"]["action"]
         mask = None
         if spec.has_interaction(action):
             # Masks are RLE over the frame the expert saw (ALFRED: 300x300; `sim.frame_size`).
-            stored = int(traj.get("sim", {}).get("frame_size", spec.FRAME_SIZE))
             mask = trajlib.rle_decode(la["discrete_action"]["args"]["mask"], stored)
             if size != stored:
                 mask = _resize_mask(mask, size)
-        _, info = env.step(action, mask)
-        if not info.success:
-            failures.append((t, action, info.error))
+        if render_nav or mask is not None:
+            _, info = env.step(action, mask)
+            ok, err = info.success, info.error
+        else:
+            r = env.world.apply(action)
+            ok, err = r.success, r.error
+        if not ok:
+            failures.append((t, action, err))
+        hi = la["high_idx"]
+        last_of_subgoal = t + 1 == len(low) or low[t + 1]["high_idx"] != hi
+        if last_of_subgoal and high[hi]["discrete_action"]["action"] != "GotoLocation" \
+                and not env.subgoal_satisfied(hi):
+            subgoal_failures.append(hi)
     met, total = env.goal_conditions()
     return {"success": bool(env.goal_satisfied()), "met": met, "total": total, "failures": failures,
-            "steps": len(traj["plan"]["low_actions"])}
+            "subgoal_failures": subgoal_failures, "steps": len(low)}
 
 
 def _resize_mask(mask, size):
@@ -219,23 +243,50 @@ def _resize_mask(mask, size):
     return cv2.resize(mask.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST).astype(bool)
 
 
-def replay_dataset(root, split: str, frame_size: int = spec.FRAME_SIZE, progress: bool = True) -> dict:
-    """Replay every expert of a split; {task_type: {episodes, success_rate, goal_condition_rate}}."""
+_REPLAY_ENV = None
+
+
+def _replay_job(args):
+    global _REPLAY_ENV
+    root, split, rel, frame_size, render_nav = args
     from moca_jax.env import env as envlib
 
-    env = envlib.Env(frame_size=frame_size)
+    if _REPLAY_ENV is None or _REPLAY_ENV.frame_size != frame_size:
+        _REPLAY_ENV = envlib.Env(frame_size=frame_size)
+    traj = json.loads((Path(root) / split / rel / TRAJ_FILE).read_text())
+    return rel, traj["task_type"], replay_traj(_REPLAY_ENV, traj, render_nav)
+
+
+def replay_dataset(root, split: str, frame_size: int = spec.FRAME_SIZE, progress: bool = True,
+                   workers: int = 1, render_nav: bool = True) -> dict:
+    """Replay every expert of a split: {task_type | 'all': {episodes, success_rate,
+    goal_condition_rate, failed}}. An episode fails if any low action or subgoal check fails
+    or the goal is not met at the end."""
+    rels = [rel for rel, _ in iter_split_trajs(root, split)]
+    jobs = [(str(root), split, rel, frame_size, render_nav) for rel in rels]
     per = defaultdict(lambda: {"episodes": 0, "successes": 0, "met": 0, "total": 0, "failed": []})
-    for rel, traj in tqdm(list(iter_split_trajs(root, split)), desc=f"replay {split}", unit="traj",
-                          disable=not progress):
-        r = replay_traj(env, traj)
-        for key in ("all", traj["task_type"]):
+    bar = tqdm(total=len(jobs), desc=f"replay {split}", unit="traj", disable=not progress)
+
+    def add(rel, task_type, r):
+        ok = r["success"] and not r["failures"] and not r["subgoal_failures"]
+        for key in ("all", task_type):
             p = per[key]
             p["episodes"] += 1
-            p["successes"] += int(r["success"])
+            p["successes"] += int(ok)
             p["met"] += r["met"]
             p["total"] += r["total"]
-            if not r["success"]:
+            if not ok:
                 p["failed"].append(rel)
+        bar.update(1)
+    with bar:
+        if workers <= 1:
+            for job in jobs:
+                add(*_replay_job(job))
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                for res in pool.map(_replay_job, jobs, chunksize=max(1, len(jobs) // (8 * workers))):
+                    add(*res)
     out = {}
     for key, p in per.items():
         out[key] = {"episodes": p["episodes"], "success_rate": p["successes"] / max(p["episodes"], 1),

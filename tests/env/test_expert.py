@@ -1,0 +1,141 @@
+"""The expert: 200+ generated tasks over all 7 types, seen and unseen scenes, replay to 100 %;
+the trajectories follow ALFRED's schema (checked against ALFRED's own files where present)."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from moca_jax import alfred_spec as spec
+from moca_jax.env import scene as scenelib
+from moca_jax.env.objects import CATALOGUE
+from moca_jax.env.generate import generate_dataset, iter_split_trajs, replay_dataset
+from moca_jax.env.trajectory import check_traj, interaction_object_id, rle_decode, rle_encode
+
+COUNTS = {"train": 140, "valid_seen": 35, "valid_unseen": 35}  # 210 tasks
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("sim_data")
+    return generate_dataset(root, COUNTS, seed=3, workers=2, progress=False)
+
+
+def _trajs(root):
+    return [(split, rel, traj) for split in COUNTS for rel, traj in iter_split_trajs(root, split)]
+
+
+def test_expert_replays_to_success_on_every_task(dataset):
+    trajs = _trajs(dataset)
+    assert len(trajs) == sum(COUNTS.values()) >= 200
+    assert set(Counter(t["task_type"] for _, _, t in trajs)) == set(spec.TASK_TYPES)
+    # seen scenes for train / valid_seen, the held-out ones for valid_unseen
+    for split, _, t in trajs:
+        assert scenelib.is_unseen(t["scene"]["scene_num"]) == (split == "valid_unseen")
+        assert t["sim"]["unseen"] == (split == "valid_unseen")
+    assert any(t["pddl_params"]["object_sliced"] for _, _, t in trajs)
+    for split in COUNTS:
+        # nav steps straight on the world (Env.step minus the render); test_generate replays
+        # some trajectories fully through Env.step
+        res = replay_dataset(dataset, split, progress=False, workers=2, render_nav=False)
+        assert res["all"]["episodes"] == COUNTS[split]
+        assert res["all"]["failed"] == [], f"{split}: {res['all']['failed'][:3]}"
+        assert res["all"]["success_rate"] == 1.0 and res["all"]["goal_condition_rate"] == 1.0
+
+
+def test_valid_seen_tasks_are_new_instances_of_training_scenes(dataset):
+    trajs = _trajs(dataset)
+    key = lambda t: (t["scene"]["scene_num"], t["scene"]["random_seed"])  # noqa: E731
+    train = {key(t) for s, _, t in trajs if s == "train"}
+    seen = {key(t) for s, _, t in trajs if s == "valid_seen"}
+    assert not train & seen
+    train_scenes = {k[0] for k in train}
+    assert {k[0] for k in seen} & train_scenes  # the same floor plans recur
+
+
+def test_trajectories_follow_alfreds_schema(dataset):
+    for split, rel, t in _trajs(dataset):
+        check_traj(t, f"{split}/{rel}")
+        assert rel == f"{t['sim']['task_dir']}/{t['task_id']}"
+        low, high = t["plan"]["low_actions"], t["plan"]["high_pddl"]
+        assert high[-1]["planner_action"] == {"action": "End", "value": 1}
+        assert len(low) >= len(high) - 1
+        for a in t["turk_annotations"]["anns"]:
+            assert len(a["high_descs"]) == len(high) - 1
+        assert len(t["turk_annotations"]["anns"]) >= 3
+        size = t["sim"]["frame_size"]
+        for la in low:
+            act = la["discrete_action"]["action"]
+            if not spec.has_interaction(act):
+                assert la["discrete_action"]["args"] == {}
+                continue
+            args = la["discrete_action"]["args"]
+            m = rle_decode(args["mask"], size)
+            ys, xs = np.nonzero(m)
+            assert args["bbox"] == [xs.min(), ys.min(), xs.max(), ys.max()]
+            assert rle_encode(m) == args["mask"]
+            # MOCA's class label, from receptacleObjectId for Put, names a class it knows
+            label = spec.class_label_from_object_id(interaction_object_id(la))
+            assert label in spec.CLASS_TO_ID
+            if act == "PutObject":  # the receptacle's class, not the held object's
+                assert CATALOGUE[label].receptacle, la["api_action"]
+        if t["pddl_params"]["object_sliced"]:
+            picked = [spec.class_label_from_object_id(la["api_action"]["objectId"]) for la in low
+                      if la["api_action"]["action"] == "PickupObject"]
+            assert t["pddl_params"]["object_target"] + "Sliced" in picked or \
+                t["pddl_params"]["object_target"] == "Egg"
+
+
+def test_interaction_classes_are_diverse(dataset):
+    labels = Counter()
+    for _, _, t in _trajs(dataset):
+        for la in t["plan"]["low_actions"]:
+            if spec.has_interaction(la["discrete_action"]["action"]):
+                labels[spec.class_label_from_object_id(interaction_object_id(la))] += 1
+    assert len(labels) >= 30, labels
+
+
+def _shape(d, depth=0):
+    """Key structure of a JSON value (dict keys recursively, lists by their first element)."""
+    if isinstance(d, dict):
+        return {k: _shape(v, depth + 1) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_shape(d[0], depth + 1)] if d and depth < 3 else []
+    return type(d).__name__
+
+
+def test_schema_matches_alfreds_own_files(dataset, alfred_valid_root):
+    ours = next(t for _, _, t in _trajs(dataset) if t["task_type"] == "pick_heat_then_place_in_recep")
+    real = None
+    for f in sorted((alfred_valid_root / "valid_seen").glob("pick_heat_then_place_in_recep-*/*/traj_data.json")):
+        real = json.loads(f.read_text())
+        break
+    assert real is not None
+    assert set(ours) - {"sim"} == set(real)
+    assert set(ours["scene"]) == set(real["scene"])
+    assert set(ours["pddl_params"]) == set(real["pddl_params"])
+    assert set(ours["scene"]["init_action"]) == set(real["scene"]["init_action"])
+    assert set(ours["scene"]["object_poses"][0]) == set(real["scene"]["object_poses"][0])
+    assert set(ours["images"][0]) == set(real["images"][0])
+    assert set(ours["turk_annotations"]["anns"][0]) == set(real["turk_annotations"]["anns"][0])
+
+    def api_keys(traj):
+        out = {}
+        for la in traj["plan"]["low_actions"]:
+            out.setdefault(la["api_action"]["action"], set()).update(la["api_action"])
+            assert set(la) == {"api_action", "discrete_action", "high_idx"}
+        return out
+    real_api = api_keys(real)
+    for action, keys in api_keys(ours).items():
+        if action in real_api:
+            assert keys == real_api[action], action
+    real_planner = {h["discrete_action"]["action"]: set(h["planner_action"]) for h in real["plan"]["high_pddl"]}
+    for h in ours["plan"]["high_pddl"]:
+        a = h["discrete_action"]["action"]
+        assert set(h) == {"discrete_action", "high_idx", "planner_action"}
+        if a in real_planner and a != "PickupObject":  # ALFRED's Pickup sometimes lacks a recep
+            assert set(h["planner_action"]) == real_planner[a], a

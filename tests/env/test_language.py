@@ -1,0 +1,95 @@
+"""Templated language: annotations per trajectory, alignment with subgoals, paths in words."""
+
+from __future__ import annotations
+
+import re
+
+from moca_jax.env.language import (StepInfo, TaskInfo, annotate, describe_path, names_for,
+                                   path_segments, tokenize)
+from moca_jax.env import language
+
+L, R, F, D, U = "RotateLeft_90", "RotateRight_90", "MoveAhead_25", "LookDown_15", "LookUp_15"
+
+
+def _steps(nav0=(L, F, F, R, F), nav1=(R, R, F, F, F, F, F, F)):
+    return [StepInfo("GotoLocation", "CounterTop", nav=tuple(nav0)),
+            StepInfo("PickupObject", "Apple", recep="CounterTop"),
+            StepInfo("GotoLocation", "Fridge", nav=tuple(nav1)),
+            StepInfo("CoolObject", "Apple"),
+            StepInfo("GotoLocation", "DiningTable", nav=(L, F, F, F, D)),
+            StepInfo("PutObject", "Apple", recep="DiningTable")]
+
+
+TASK = TaskInfo("pick_cool_then_place_in_recep", "Apple", "DiningTable")
+
+
+def test_three_annotations_one_sentence_per_subgoal():
+    steps = _steps()
+    anns = annotate(TASK, steps, n=3, seed=7)
+    assert len(anns) == 3
+    for a in anns:
+        assert set(a) >= {"assignment_id", "task_desc", "high_descs", "votes"}
+        assert len(a["high_descs"]) == len(steps)
+        assert all(d and d[0].isupper() and d.endswith(".") for d in a["high_descs"])
+    # annotators differ (paraphrases, names, precision) but the call is deterministic
+    assert len({tuple(a["high_descs"]) for a in anns}) == 3
+    assert annotate(TASK, steps, n=3, seed=7) == anns
+    assert annotate(TASK, steps, n=3, seed=8) != anns
+
+
+def test_path_segments_compress_turns_and_runs():
+    assert path_segments([L, F, F, R, F]) == [("left", 0), ("forward", 2), ("right", 0), ("forward", 1)]
+    assert path_segments([R, R, F]) == [("around", 0), ("forward", 1)]
+    assert path_segments([D, D, F]) == [("down", 2), ("forward", 1)]
+
+
+def _turn_words(text):
+    return re.findall(r"\b(left|right|around|u-turn|other way)\b", text)
+
+
+def test_navigation_descriptions_follow_the_actual_turns():
+    import numpy as np
+
+    for seed in range(20):
+        ann = language._Annotator(np.random.default_rng(seed), precise=bool(seed % 2))
+        t = describe_path(ann, (L, F, F, F, R, F, F), "SinkBasin")
+        assert _turn_words(t) == ["left", "right"], t
+        t = describe_path(ann, (R, R, F, F, F, F, F, F, F, F, F, F, F), "Fridge")
+        words = _turn_words(t)
+        assert words and words[0] in ("around", "u-turn", "other way"), t
+        assert any(n in t for n in names_for("Fridge")), t
+    # a precise annotator counts the steps
+    ann = language._Annotator(np.random.default_rng(0), precise=True)
+    assert "three" in describe_path(ann, (F, F, F), "Desk")
+
+
+def test_goal_sentence_does_not_determine_the_path():
+    """Same task, different walks: same goal sentences, different step instructions."""
+    a = annotate(TASK, _steps(), n=3, seed=1)
+    b = annotate(TASK, _steps(nav0=(R, F, L, F, F), nav1=(L, F, F)), n=3, seed=1)
+    assert [x["task_desc"] for x in a] == [x["task_desc"] for x in b]
+    assert [x["high_descs"][0] for x in a] != [x["high_descs"][0] for x in b]
+
+
+def test_names_people_use():
+    assert {"counter", "countertop"} <= set(names_for("CounterTop"))
+    assert {"fridge", "refrigerator"} <= set(names_for("Fridge"))
+    assert names_for("AppleSliced")[0] == "apple slice"
+    assert names_for("AlarmClock")[0] == "alarm clock"
+    assert language.camel_words("TVStand") == "tv stand"
+    seen = set()
+    for seed in range(30):
+        for ann in annotate(TASK, _steps(), n=3, seed=seed):
+            seen.update(tokenize(" ".join(ann["high_descs"] + [ann["task_desc"]])))
+    assert {"fridge", "refrigerator"} <= seen
+
+
+def test_every_task_type_has_a_goal_sentence():
+    from moca_jax import alfred_spec
+
+    for tt in alfred_spec.TASK_TYPES:
+        task = TaskInfo(tt, "Apple", "" if tt.startswith("look") else "CounterTop",
+                        "Bowl" if "movable" in tt else "", "DeskLamp" if tt.startswith("look") else "",
+                        object_sliced=not tt.startswith("look"))
+        for ann in annotate(task, _steps(), n=3, seed=0):
+            assert len(tokenize(ann["task_desc"])) >= 4
