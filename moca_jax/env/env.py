@@ -34,7 +34,8 @@ class EnvError(ValueError):
 
 @dataclass
 class Observation:
-    """One frame: RGB, instance ids (0 = background), and what each id is."""
+    """One frame: RGB, instance ids (0 = background), and what each id is. The arrays are
+    read-only (copy before drawing on them)."""
 
     rgb: np.ndarray  # (H, W, 3) uint8
     instances: np.ndarray  # (H, W) int32
@@ -156,6 +157,9 @@ class Env:
             oid = w.id_to_object[iid]
             if oid is not None and oid in w.objects:
                 objs[int(iid)] = (oid, w.objects[oid].object_type)
+        # read-only: a failed step hands back this very frame, so nobody may draw on it
+        rgb.setflags(write=False)
+        inst.setflags(write=False)
         self._obs = Observation(rgb, inst, objs)
         self._obs_version = w.version
         return self._obs
