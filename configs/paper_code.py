@@ -18,4 +18,8 @@ def get_config() -> Config:
     cfg.data.feature_variants = (
         "orig", "colorswap1", "colorswap2", "autoaug1", "autoaug2", "autoaug3", "autoaug4",
     )
+    # MOCA's preprocessing builds the vocabulary over all splits and keeps the plan's subgoal
+    # indices after merging a short annotation's last two segments (no ALFRED issue-84 fix).
+    cfg.data.vocab_from = "all"
+    cfg.data.fix_merged_high_idx = False
     return cfg
