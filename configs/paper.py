@@ -16,4 +16,8 @@ def get_config() -> Config:
     cfg.train.batch_size = 16
     cfg.model.vis_dropout = 0.2
     cfg.model.hstate_dropout = 0.2
+    # As MOCA's preprocessing: the word vocabulary over all splits (2,360 words on ALFRED) and
+    # the plan's subgoal indices kept after merging a short annotation's last two segments.
+    cfg.data.vocab_from = "all"
+    cfg.data.fix_merged_high_idx = False
     return cfg
