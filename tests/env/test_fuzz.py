@@ -96,6 +96,13 @@ def test_random_actions_keep_the_invariants():
             if rng.random() < 0.03:  # jump next to a random object so that interactions happen
                 pool = [k for k, o in world.objects.items() if o.cls.interactable and not world.is_hidden(k)
                         and not world.is_held(k)]
+                holding = world.objects[world.held].object_type if world.held else None
+                # now and then go for a knife, or with a knife for something to slice
+                want = [k for k in pool if (world.objects[k].object_type in ("Knife", "ButterKnife")
+                                            if holding is None else
+                                            holding in ("Knife", "ButterKnife") and world.objects[k].cls.sliceable)]
+                if want and rng.random() < 0.5:
+                    pool = want
                 poses = env.interaction_poses(pool[rng.integers(len(pool))], max_renders=4)
                 if poses:
                     obs = env.teleport(poses[0])
