@@ -93,7 +93,7 @@ def test_random_actions_keep_the_invariants():
             world = env.world
             before_ids = set(world.objects)
             before = obs
-            if rng.random() < 0.03:  # jump next to a random object so that interactions happen
+            if rng.random() < 0.05:  # jump next to a random object so that interactions happen
                 pool = [k for k, o in world.objects.items() if o.cls.interactable and not world.is_hidden(k)
                         and not world.is_held(k)]
                 holding = world.objects[world.held].object_type if world.held else None
@@ -108,7 +108,7 @@ def test_random_actions_keep_the_invariants():
                     obs = env.teleport(poses[0])
                     before = obs
             r = rng.random()
-            near = [k for k in world.visible_ids if k != world.held]
+            near = sorted(k for k in world.visible_ids if k != world.held)
             if r < 0.4:
                 a = alfred_spec.NAV_ACTIONS[rng.integers(5)]
             elif r < 0.7 or not near:
