@@ -147,10 +147,17 @@ def sharpness(img: np.ndarray, factor: float) -> np.ndarray:
 
 
 def _affine(img: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """Warp with a 2x3 matrix mapping OUTPUT (x, y) to INPUT (x, y), as PIL's `transform`."""
+    """Warp with a 2x3 matrix mapping OUTPUT (x, y) to INPUT (x, y), as PIL's `transform`
+    (nearest: the output pixel centre (x + .5, y + .5) maps to a source point, truncated)."""
     h, w = img.shape[:2]
-    return cv2.warpAffine(img, matrix.astype(np.float64), (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=FILL)
+    (a, b, c), (d, e, f) = np.asarray(matrix, np.float64)
+    y, x = np.mgrid[:h, :w] + 0.5
+    xs, ys = a * x + b * y + c, d * x + e * y + f
+    inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+    out = np.empty_like(img)
+    out[:] = FILL
+    out[inside] = img[ys[inside].astype(np.int64), xs[inside].astype(np.int64)]
+    return out
 
 
 def shear_x(img: np.ndarray, shear: float) -> np.ndarray:
