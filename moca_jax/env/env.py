@@ -72,6 +72,15 @@ class Env:
     def __init__(self, frame_size: int = alfred_spec.FRAME_SIZE, *, fov: float = DEFAULT_FOV,
                  reach: float = VISIBILITY_DISTANCE, alfred_state_reset: bool = False,
                  min_reach_distance: int = 5):
+        if int(frame_size) <= 0:
+            raise EnvError(f"frame_size (config key env.frame_size) must be positive, got {frame_size!r}")
+        if not 10.0 <= float(fov) <= 170.0:
+            raise EnvError(f"fov (config key env.fov) must be within 10..170 degrees, got {fov!r}")
+        if float(reach) <= 0:
+            raise EnvError(f"reach (config key env.reach) must be positive metres, got {reach!r}")
+        if int(min_reach_distance) < 0:
+            raise EnvError(f"min_reach_distance (config key env.min_reach_distance) must be >= 0, "
+                           f"got {min_reach_distance!r}")
         self.frame_size = int(frame_size)
         self.fov = float(fov)
         self.reach = float(reach)

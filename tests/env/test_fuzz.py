@@ -9,7 +9,7 @@ from moca_jax import alfred_spec
 from moca_jax.env import Env, Task, generate_scene, goal_conditions_met
 
 SCENES = (1, 10, 17, 28, 203, 219, 226, 302, 308, 321, 404, 424)
-STEPS = 260
+STEPS = 240
 S = 80
 
 

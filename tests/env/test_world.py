@@ -316,3 +316,12 @@ def test_real_alfred_scene_dict_gives_one_clear_error(alfred_valid_root):
     traj = json.loads(path.read_text())
     with pytest.raises(EnvError, match=r"object_poses: none of its .* not written by this simulator"):
         Env(32).reset(traj)
+
+
+@pytest.mark.parametrize("kw,key", [({"frame_size": 0}, "env.frame_size"), ({"fov": 200}, "env.fov"),
+                                    ({"reach": -1}, "env.reach"), ({"min_reach_distance": -2}, "env.min_reach_distance")])
+def test_env_arguments_are_checked(kw, key):
+    args = {"frame_size": 32, **kw}
+    size = args.pop("frame_size")
+    with pytest.raises(EnvError, match=key):
+        Env(size, **args)
