@@ -20,8 +20,13 @@ def get_config() -> Config:
     cfg.model.ipm_hidden = 128
     cfg.model.mask_size = 32
     cfg.perception.image_size = 112
-    cfg.perception.pretrain_steps = 300
+    # Encoder pretraining and segmenter sized for a few CPU minutes (see the perception report).
+    cfg.perception.pretrain_steps = 150
+    cfg.perception.pretrain_batch_size = 16
+    cfg.perception.pretrain_max_frames = 1500
+    cfg.perception.eval_max_frames = 300
     cfg.perception.segmenter_steps = 300
+    cfg.perception.segmenter_batch_size = 8
     cfg.train.lr = 1e-3
     cfg.train.epochs = 8
     cfg.train.batch_size = 8
