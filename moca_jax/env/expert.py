@@ -42,6 +42,7 @@ MIN_PIXEL_FRAC = 1.5e-4
 # half-frame (the renderer's 90-degree field of view); the rendered check is the real test.
 FRAME_MARGIN = 0.9
 _STEPS = {0: (0, 1), 1: (1, 0), 2: (0, -1), 3: (-1, 0)}  # rotation quarter -> cell step
+_KEEPS_VIEW = ("OpenObject", "CloseObject", "ToggleObjectOn", "ToggleObjectOff", "PutObject")
 
 
 class ExpertFailure(RuntimeError):
@@ -186,23 +187,28 @@ class Expert:
         return self.env.renderer.render(world)[1]
 
     def _visible_enough(self, world, oid) -> bool:
-        """`oid` shows with enough pixels that its own mask selects it (ALFRED's IoU rule)."""
-        inst = self._render_instances(world)
+        """`oid` shows with enough pixels for its own mask to select it. (A mask that is exactly
+        an instance's pixels has IoU 1 with it and 0 with every other, so ALFRED's rule picks
+        it unless it is the held object or not interactable.)"""
         iid = world.instance_of.get(oid)
-        if iid is None:
+        if iid is None or oid == world.held or not world.obj(oid).cls.interactable:
             return False
-        mask = inst == iid
-        if int(mask.sum()) < self.min_pixels:
-            return False
-        return world.target_from_mask(mask, inst)[0] == oid
+        inst = self._render_instances(world)
+        return int(np.count_nonzero(inst == iid)) >= self.min_pixels
 
     def _simulate(self, world, script) -> bool:
-        """Run a subgoal's interactions on a world copy: does every one see its target and work?"""
+        """Run a subgoal's interactions on a world copy: does every one see its target and work?
+
+        A target acted on in the previous step by an open/close/toggle/put is not re-checked
+        (those leave it in view); the real run checks every frame anyway."""
+        prev = None
         for action, oid, _ in script:
-            if not self._visible_enough(world, oid):
+            if not (prev is not None and prev[1] == oid and prev[0] in _KEEPS_VIEW) \
+                    and not self._visible_enough(world, oid):
                 return False
             if not world.apply(action, oid).success:
                 return False
+            prev = (action, oid)
         return True
 
     def _dry_run(self, script) -> bool:
