@@ -29,3 +29,13 @@ __all__ = [
     "goal_conditions_met", "goal_satisfied", "subgoal_satisfied", "Env", "EnvError",
     "Observation", "ReplayError", "StepInfo", "iter_trajectory_frames",
 ]
+
+# tasks, expert, language and the dataset tools (sampler, expert, language, trajectory, generate)
+from moca_jax.env.sampler import sample_task
+from moca_jax.env.expert import ExpertFailure, expert_trajectory
+from moca_jax.env.language import annotate
+from moca_jax.env.trajectory import check_traj
+from moca_jax.env.generate import generate_dataset, replay_dataset
+
+__all__ += ["sample_task", "ExpertFailure", "expert_trajectory", "annotate", "check_traj",
+            "generate_dataset", "replay_dataset"]
