@@ -6,7 +6,8 @@ render alone, per room kind, under an agent-like action mix.
 The action mix follows ALFRED's expert statistics roughly (mostly navigation; interactions get
 the exact mask of a visible object, so that they succeed and change the world); failed steps
 are included, as an agent makes them. A step that changes nothing reuses its frame, so it is
-cheap: the table also gives the rendering steps alone.
+cheap: the table also gives the rendering steps alone. Times are wall clock; the CPU-time
+column is this process's own time, which stays meaningful on a machine shared with other jobs.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def run(args) -> list[dict]:
             return out
 
         renderer.render = timed
-        rec = per_kind.setdefault(room_kind(num), {"step": [], "render_step": [], "render": [], "ok": []})
+        rec = per_kind.setdefault(room_kind(num), {"step": [], "cpu": [], "render_step": [], "render": [], "ok": []})
         for k in range(args.warmup + args.env_steps):
             obs = env.observation()
             near = [i for i, (oid, _) in obs.objects.items() if oid in env.world.visible_ids]
@@ -67,19 +68,22 @@ def run(args) -> list[dict]:
             else:
                 action = alfred_spec.NAV_ACTIONS[rng.choice(5, p=nav_weights)]
             n_before = len(render_times)
+            c0 = time.process_time()
             t0 = time.perf_counter()
             _, info = env.step(action, mask)
             dt = time.perf_counter() - t0
+            dc = time.process_time() - c0
             if k < args.warmup:
                 continue
             rec["step"].append(dt)
+            rec["cpu"].append(dc)
             rec["ok"].append(info.success)
             if len(render_times) > n_before:
                 rec["render_step"].append(dt)
                 rec["render"].append(render_times[-1])
         renderer.render = orig
     rows = []
-    allrec = {"step": [], "render_step": [], "render": [], "ok": []}
+    allrec = {"step": [], "cpu": [], "render_step": [], "render": [], "ok": []}
     for kind, rec in list(per_kind.items()) + [("all", allrec)]:
         if kind != "all":
             for key in allrec:
@@ -90,6 +94,7 @@ def run(args) -> list[dict]:
         rows.append({"rooms": kind, "frame": f"{size}x{size}", "steps": len(rec["step"]),
                      "success %": 100.0 * float(np.mean(rec["ok"])),
                      "step median ms": step_med, "step p90 ms": step_p90,
+                     "step CPU median ms": _percentiles(rec["cpu"])[0],
                      "rendering step median ms": rs_med, "render median ms": r_med, "render p90 ms": r_p90,
                      "frames/s": 1000.0 / rs_med if rs_med else 0.0})
     return rows
