@@ -92,6 +92,7 @@ class Env:
         self.high_pddl: list[dict] = []
         self.renderer: Renderer | None = None
         self._obs: Observation | None = None
+        self._obs_counts: np.ndarray | None = None
         self._obs_version = -1
         self._renderers: dict[tuple[int, int], Renderer] = {}
 
@@ -170,6 +171,7 @@ class Env:
         rgb.setflags(write=False)
         inst.setflags(write=False)
         self._obs = Observation(rgb, inst, objs)
+        self._obs_counts = present
         self._obs_version = w.version
         return self._obs
 
@@ -205,7 +207,7 @@ class Env:
                             None, action)
             w.last_action_success, w.last_error = False, info.error
             return obs, info
-        oid, err = w.target_from_mask(m, obs.instances)
+        oid, err = w.target_from_mask(m, obs.instances, self._obs_counts)
         if oid is None:
             w.last_action_success, w.last_error = False, err
             return obs, StepInfo(False, err, None, action)

@@ -183,23 +183,27 @@ class World:
         return ActionResult(True)
 
     # -- mask -> target (ALFRED's va_interact) ----------------------------------------------------
-    def target_from_mask(self, mask: np.ndarray, instances: np.ndarray) -> tuple[str | None, str]:
+    def target_from_mask(self, mask: np.ndarray, instances: np.ndarray,
+                         counts: np.ndarray | None = None) -> tuple[str | None, str]:
         """The objectId a mask selects, or (None, error).
 
         IoU of the mask against every instance of the frame, highest first; the held object and
         ids that are not interactable are dropped; the best remaining id wins. Whether the action
-        is valid for it (and it is in range) is checked by `apply`.
+        is valid for it (and it is in range) is checked by `apply`. `counts` may pass the
+        frame's pixel count per instance id when the caller has it already.
         """
         m = np.asarray(mask)
         if m.shape != instances.shape:
             return None, f"{BAD_MASK}: mask shape {m.shape} does not match the frame {instances.shape}"
         m = m.astype(bool, copy=False)
-        n_mask = int(m.sum())
+        n_mask = int(np.count_nonzero(m))
         if n_mask == 0:
             return None, BAD_MASK
         n_ids = len(self.id_to_object)
         inter = np.bincount(instances[m], minlength=n_ids)
-        total = np.bincount(instances.ravel(), minlength=n_ids)
+        total = counts if counts is not None and len(counts) >= len(inter) else \
+            np.bincount(instances.ravel(), minlength=n_ids)
+        total = total[:len(inter)]
         inter[0] = 0
         cand = np.flatnonzero(inter)
         if len(cand) == 0:
