@@ -76,7 +76,7 @@ def make_train_step(model, tx: optax.GradientTransformation, cfg: Config, *,
         (_, metrics), grads = grad_fn(state.params, batch, {"dropout": dropout_key})
         updates, opt_state = tx.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
-        metrics["grad_norm"] = optax.global_norm(grads)
+        metrics["grad_norm"] = optax.tree.norm(grads)
         return TrainState(params=params, opt_state=opt_state, step=state.step + 1), metrics
 
     return train_step

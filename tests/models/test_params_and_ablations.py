@@ -1,0 +1,74 @@
+"""The paper config's parameter count, and every ablation switch builds, runs and trains."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from moca_jax.config import load_config
+from moca_jax.models import build_model, count_params, torch_equivalent_count
+from moca_jax.models.fake_batch import random_batch
+from moca_jax.training.step import init_params, loss_and_grads
+from tests.conftest import CONFIGS
+from tests.models.util import tjit
+
+# MOCA's PyTorch model with a 2,360-word vocabulary (facts §1.9): 26,743,401 used parameters.
+# torch's LSTMs keep two biases (b_ih, b_hh) whose sum is all that matters; here each LSTM has
+# one: 2 decoder cells x 4*1024 + 2 encoders x 2 directions x 4*512 = 16,384 fewer.
+TORCH_PARAMS = 26_743_401
+REDUNDANT_TORCH_BIASES = 2 * 4 * 1024 + 2 * 2 * 4 * 512
+
+
+def test_paper_config_parameter_count():
+    cfg = load_config(CONFIGS / "paper.py")
+    model = build_model(cfg.model, 2360)
+    batch = random_batch(0, B=1, T=2, Lg=3, Li=3, vocab_size=2360)
+    shapes = jax.eval_shape(lambda: init_params(model, batch, cfg.train.seed))
+    assert count_params(shapes) == TORCH_PARAMS - REDUNDANT_TORCH_BIASES  # 26,727,017
+    assert torch_equivalent_count(shapes) == TORCH_PARAMS
+    d = shapes["decoder"]
+    assert d["lstm_ipm"]["kernel"].shape == (147 + 1024 + 100 + 1024, 4096)
+    assert d["actor"]["kernel"].shape == (2295, 100)
+    assert d["dyn_filters"]["heads"]["kernel"].shape == (1024, 3 * 512)
+    assert shapes["class_out"]["kernel"].shape == (512, 119)
+
+
+# Table 3 (a)-(h) of the paper: (FPP, OCL, DF); DA is a data switch. (c), (d) are (a), (b)
+# without DA. Input and stream ablations (Tables 1, 2) and the faithfulness switches ride along,
+# two or three per case, to keep the number of compiles small.
+CASES = {
+    "b_one_stream": ["model.fpp=false"],
+    "e_no_df_no_language": ["model.df=false", "model.ipm_lang=none", "model.apm_lang=none",
+                            "model.torch_init=false"],
+    "f_one_stream_no_df": ["model.fpp=false", "model.df=false", "model.use_vision=false"],
+    "g_no_ocl_gi_streams": ["model.ocl=false", "model.ipm_lang=goal_instr",
+                            "model.apm_lang=goal_instr", "model.mask_padding=true"],
+    "h_one_stream_no_ocl": ["model.fpp=false", "model.ocl=false"],
+    "goal_only_3x3_teacher": ["model.apm_lang=goal", "model.df_kernel=3",
+                              "model.teacher_forcing=true"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_ablation_builds_and_trains(name):
+    cfg = load_config(CONFIGS / "tiny.py", CASES[name])
+    model = build_model(cfg.model, 30, train=True)
+    batch = random_batch(1, B=2, T=5, Lg=3, Li=4, vocab_size=30, hw=3, C=8,
+                         mask_size=None if cfg.model.ocl else cfg.model.mask_size)
+    fn = tjit(lambda b: loss_and_grads(model, cfg)(init_params(model, b, 0), b,
+                                                      {"dropout": jax.random.key(0)}))
+    (loss, metrics), grads = fn(batch)
+    assert np.isfinite(float(loss))
+    leaves = jax.tree_util.tree_leaves(grads)
+    assert all(np.all(np.isfinite(g)) for g in leaves)
+    # The decoder cells learn (their gradient comes from the deferred path).
+    cells = {k: v for k, v in grads["decoder"].items() if k.startswith("lstm_")}
+    assert len(cells) == (2 if cfg.model.fpp else 1)
+    assert all(np.abs(np.asarray(c["kernel"])).sum() > 0 for c in cells.values())
+    assert ("loss_class" in metrics) == cfg.model.ocl and ("loss_mask" in metrics) != cfg.model.ocl
+    if not cfg.model.df:
+        assert "vis_encoder" in grads
+    if cfg.model.ipm_lang == cfg.model.apm_lang == "none":
+        # No language: the word embedding gets no gradient at all.
+        assert float(np.abs(np.asarray(grads["emb_word"]["embedding"])).sum()) == 0.0
