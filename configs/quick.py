@@ -1,7 +1,9 @@
 """CPU-sized: a small MOCA on a small simulator dataset, minutes on a 2-core laptop.
 
 Departures from the paper, all for speed: smaller hidden sizes, 112x112 encoder input (a 4x4
-feature grid), fewer trajectories and augmentation variants, few epochs, bucketed padding.
+feature grid) pretrained briefly on the simulator's frames, 100 training trajectories with one
+colour-swap variant (200 samples per epoch), 6 epochs, and coarse length buckets (two time and
+two language buckets: few shapes, so few jit compiles, at the price of some padding).
 """
 
 from moca_jax.config import Config
@@ -10,10 +12,12 @@ from moca_jax.config import Config
 def get_config() -> Config:
     cfg = Config(name="quick")
     cfg.data.root = "data/sim_quick"
-    cfg.data.sim_trajectories = {"train": 120, "valid_seen": 24, "valid_unseen": 24}
-    cfg.data.feature_variants = ("orig", "colorswap1", "colorswap2")
-    cfg.data.time_buckets = (32, 48, 64, 96, 128, 192, 256)
-    cfg.data.lang_buckets = (16, 32, 64, 128, 256)
+    cfg.data.sim_trajectories = {"train": 100, "valid_seen": 20, "valid_unseen": 20}
+    cfg.data.feature_variants = ("orig", "colorswap1")
+    # Simulator episodes are 10-70 steps with 40-150 instruction tokens: with these buckets
+    # an epoch has 1-3 distinct batch shapes (each shape is one compile of the train step).
+    cfg.data.time_buckets = (64, 128)
+    cfg.data.lang_buckets = (16, 160)
     cfg.model.demb = 64
     cfg.model.dhid = 128
     cfg.model.attn_dim = 64
@@ -28,8 +32,9 @@ def get_config() -> Config:
     cfg.perception.segmenter_steps = 300
     cfg.perception.segmenter_batch_size = 8
     cfg.train.lr = 1e-3
-    cfg.train.epochs = 8
+    cfg.train.epochs = 6
     cfg.train.batch_size = 8
-    cfg.train.lr_decay_epochs = 6
+    cfg.train.lr_decay_epochs = 4
+    cfg.train.log_every = 5
     cfg.eval.max_steps = 150
     return cfg
