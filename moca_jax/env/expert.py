@@ -21,6 +21,7 @@ trajectory that is written replays to success.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -497,7 +498,8 @@ class Expert:
             self._slice_prefix(obj_cls)
             obj_cls = cat.get(t.object_target).slice_class
         tt = t.task_type
-        parents = lambda exclude="": self._instances(t.parent_target, self._has_room)  # noqa: E731
+        def parents():
+            return self._instances(t.parent_target, self._has_room)
         if tt == "pick_and_place_simple":
             self.fetch(self._instances(obj_cls), obj_cls)
             self.deliver(parents(), t.parent_target)
@@ -613,8 +615,6 @@ def expert_trajectory(split_or_task, index: int | None = None, seed: int | None 
 
 
 def hash_seed(*key) -> int:
-    import hashlib
-
     return int.from_bytes(hashlib.sha256(repr(("lang",) + key).encode()).digest()[:8], "little")
 
 

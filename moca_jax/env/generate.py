@@ -5,7 +5,9 @@
 function of `(split, index, seed)`: its scene, task, expert plan, language and trial id. So a
 rerun after a crash regenerates exactly the missing files and leaves the others alone; a file
 is written under a temporary name and renamed, so no half-written trajectory ever carries the
-final name (leftover `*.tmp*` files are ignored and replaced).
+final name (leftover `*.tmp*` files are ignored and replaced). A trajectory made by a different
+version of the simulator's code (`sim.simulator`, a hash of its sources) is regenerated too:
+it may no longer replay in the current simulator.
 
 Frames are not stored: the simulator re-renders them deterministically from the trajectory
 (`moca_jax.env.iter_trajectory_frames`), which keeps a dataset of 280 trajectories at a few MB.
@@ -59,19 +61,24 @@ def trial_name(split: str, index: int, seed: int) -> str:
 def find_existing(out: Path, split: str, index: int, seed: int) -> str | None:
     """`<task_dir>/<trial>` of a complete, valid trajectory already on disk, else None."""
     trial = trial_name(split, index, seed)
+    found = None
     for f in sorted((out / split).glob(f"*/{trial}/{TRAJ_FILE}")):
-        if _valid_existing(f):
-            return f"{f.parent.parent.name}/{trial}"
-    return None
+        if found is None and _valid_existing(f):
+            found = f"{f.parent.parent.name}/{trial}"
+        else:  # broken, or made by another simulator version: it is replaced
+            f.unlink()
+    return found
 
 
 def _valid_existing(path: Path) -> bool:
-    """An existing trajectory counts as done only if it parses and passes the schema check."""
+    """An existing trajectory counts as done only if it parses, passes the schema check and was
+    made by this version of the simulator (its scenes, rules, renderer and expert)."""
     try:
-        trajlib.check_traj(json.loads(path.read_text()), str(path))
-        return True
+        traj = json.loads(path.read_text())
+        trajlib.check_traj(traj, str(path))
     except (OSError, ValueError, KeyError, TypeError):
         return False
+    return traj.get("sim", {}).get("simulator") == trajlib.simulator_fingerprint()
 
 
 _WORKER_ENV = None  # one Env per process, reused across its jobs

@@ -25,8 +25,8 @@ from moca_jax.env import scene as scenelib
 from moca_jax.env.trajectory import task_dir_name, trial_id
 
 # The probability that a task whose object is sliceable asks for its slices (ALFRED: ~14 % of
-# all tasks are sliced; only about half of the kitchen tasks could be).
-P_SLICED = 0.3
+# all tasks are sliced; only kitchen tasks on food can be, so this gives ~10 % overall).
+P_SLICED = 0.6
 # Room kinds each task type can happen in (where its fixtures and objects exist).
 TYPE_ROOMS = {
     "pick_and_place_simple": tuple(spec.ROOM_KINDS),

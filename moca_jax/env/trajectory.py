@@ -14,6 +14,26 @@ import numpy as np
 from moca_jax import alfred_spec as spec
 
 GENERATOR_VERSION = 1
+# The modules a generated trajectory depends on (scenes, rules, rendering = masks, expert,
+# language); their source hash is stored in `sim.simulator`, and a dataset made by other code is
+# regenerated rather than trusted (it might no longer replay).
+_SIM_MODULES = ("objects", "scene", "world", "render", "tasks", "env", "sampler", "expert",
+                "language", "trajectory")
+_FINGERPRINT: str | None = None
+
+
+def simulator_fingerprint() -> str:
+    """12 hex digits of the sha256 over the simulator's source files."""
+    global _FINGERPRINT
+    if _FINGERPRINT is None:
+        from pathlib import Path
+
+        h = hashlib.sha256()
+        here = Path(__file__).resolve().parent
+        for name in _SIM_MODULES:
+            h.update((here / f"{name}.py").read_bytes())
+        _FINGERPRINT = h.hexdigest()[:12]
+    return _FINGERPRINT
 
 
 class TrajectoryError(ValueError):
@@ -145,7 +165,7 @@ def build_traj(*, task_id: str, task_type: str, pddl_params: dict, scene: dict,
         "pddl_params": dict(pddl_params),
         "plan": {"high_pddl": high_pddl, "low_actions": low_actions},
         "scene": scene,
-        "sim": {"generator_version": GENERATOR_VERSION, **sim},
+        "sim": {"generator_version": GENERATOR_VERSION, "simulator": simulator_fingerprint(), **sim},
         "task_id": task_id,
         "task_type": task_type,
         "turk_annotations": {"anns": anns},
@@ -241,4 +261,4 @@ def check_traj(traj: dict, where: str = "traj_data") -> None:
 __all__ = ["TrajectoryError", "rle_encode", "rle_decode", "mask_args", "nav_low_action",
            "interact_low_action", "interaction_object_id", "high_pddl_entry", "end_entry",
            "location_string", "task_dir_name", "trial_id", "build_traj", "check_traj",
-           "GENERATOR_VERSION"]
+           "GENERATOR_VERSION", "simulator_fingerprint"]

@@ -50,6 +50,10 @@ def test_rerun_after_a_crash_finishes_the_rest(serial, tmp_path):
     trajs[1].write_bytes(trajs[1].read_bytes()[:100])
     # 3) a split file that was never written
     (root / "splits.json").unlink()
+    # 4) a trajectory made by another version of the simulator's code
+    stale = json.loads(trajs[2].read_text())
+    stale["sim"]["simulator"] = "0" * 12
+    trajs[2].write_text(json.dumps(stale))
     generate_dataset(root, COUNTS, seed=11, progress=False)
     assert _files(root) == want
     assert not list(root.rglob("*.tmp*"))
