@@ -97,12 +97,14 @@ class MetricsWriter:
 
     def __init__(self, path: Path, truncate_to: int | None):
         self.path = path
+        self.enabled = _is_primary()
+        if not self.enabled:
+            return
         if truncate_to is None:
             path.write_text("")
-        else:
+        else:  # drop what the interrupted run logged after its last checkpoint
             with open(path, "r+b") if path.exists() else open(path, "wb") as f:
                 f.truncate(truncate_to)
-        self.enabled = _is_primary()
 
     def write(self, record: dict) -> None:
         if self.enabled:
@@ -279,6 +281,10 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
     sharding.check_batch_size(eval_bs, mesh, key="train.eval_batch_size")
 
     resume_meta = _prepare_run_dir(cfg, run_dir, fresh, prepared.vocab_path)
+    if progress and _is_primary():
+        tqdm.write(f"run folder {run_dir} ({'resuming at step ' + str(resume_meta['step']) if resume_meta else 'new run'}); "
+                   f"{mesh.devices.size} device(s), {jax.process_count()} process(es); "
+                   f"{prepared.num_train_samples()} training samples")
     steps_per_epoch = prepared.num_train_batches(t.batch_size)
     if t.max_steps_per_epoch:
         steps_per_epoch = min(steps_per_epoch, t.max_steps_per_epoch)
