@@ -64,5 +64,5 @@ def format_report(results: dict, model_name: str) -> str:
     errors = {s: res["all"].get("errors", 0) for s, res in results.items() if res["all"]}
     if any(errors.values()):
         parts += ["", "Episodes that raised (counted as failures; see 'error' in the JSON lines): "
-                  + ", ".join(f"{s}: {n}" for s, n in errors.items())]
+                  + ", ".join(f"{s}: {n}" for s, n in errors.items() if n)]
     return "\n".join(parts)
