@@ -43,6 +43,7 @@ MIN_PIXEL_FRAC = 1.5e-4
 # half-frame (the renderer's 90-degree field of view); the rendered check is the real test.
 FRAME_MARGIN = 0.9
 _STEPS = {0: (0, 1), 1: (1, 0), 2: (0, -1), 3: (-1, 0)}  # rotation quarter -> cell step
+LANDMARK_RADIUS = 0.6  # m: how near a neighbour must be to name it in an instruction
 _KEEPS_VIEW = ("OpenObject", "CloseObject", "ToggleObjectOn", "ToggleObjectOff", "PutObject")
 
 
@@ -330,6 +331,39 @@ class Expert:
         x0, y0, z0, x1, y1, z1 = o.box
         return [o.object_type, [round(v / scenelib.GRID, 4) for v in (x0, x1, z0, z1, y0, y1)]]
 
+    def _landmark(self, oid: str) -> tuple[str, str] | None:
+        """The nearest other-class object in view within LANDMARK_RADIUS of `oid`, and where
+        `oid` is relative to it from the agent's viewpoint."""
+        w = self.world
+        obs = self.env.observation()
+        target = w.obj(oid)
+        tx, _, tz = target.centre
+        best, best_d = None, LANDMARK_RADIUS
+        # not itself, its own contents, nor what holds it (or the furniture that holds that)
+        related = {oid, target.parent} | set(w.parent_receptacles(oid))
+        related |= {w.obj(r).support for r in list(related) if r is not None and r in w.objects}
+        for iid, (k, cls) in obs.objects.items():
+            if k in related or cls == target.object_type or w.is_held(k) or oid in w.parent_receptacles(k):
+                continue
+            o = w.obj(k)
+            if o.cls.fixture and o.cls.wall:
+                continue
+            lx, _, lz = o.centre
+            d = math.hypot(tx - lx, tz - lz)
+            if d < best_d:
+                best, best_d = o, d
+        if best is None:
+            return None
+        th = math.radians(w.agent.rotation)
+        right, fwd = (math.cos(th), -math.sin(th)), (math.sin(th), math.cos(th))
+        dx, dz = tx - best.centre[0], tz - best.centre[2]
+        lat, dep = dx * right[0] + dz * right[1], dx * fwd[0] + dz * fwd[1]
+        if abs(lat) >= abs(dep):
+            rel = "right of" if lat > 0 else "left of"
+        else:
+            rel = "behind" if dep > 0 else "in front of"
+        return rel, best.object_type
+
     # pickup ---------------------------------------------------------------------------------------
     def _pickup_script(self, oid):
         c = self._closed_container(oid)
@@ -345,9 +379,11 @@ class Expert:
         planner = {"objectId": oid, "coordinateObjectId": self._coord(oid), "forceVisible": True}
         if parent:
             planner["coordinateReceptacleObjectId"] = self._coord(parent)
-        self._begin("PickupObject", [_arg(o.object_type)], planner,
-                    StepInfo("PickupObject", o.object_type, recep=w.obj(parent).object_type if parent else "",
-                             opened=w.obj(container).object_type if container else ""))
+        step = StepInfo("PickupObject", o.object_type, recep=w.obj(parent).object_type if parent else "",
+                        opened=w.obj(container).object_type if container else "")
+        self._begin("PickupObject", [_arg(o.object_type)], planner, step)
+        if not container:  # (inside a container the instance is not in view before opening)
+            step.landmark = self._landmark(oid)
         self._run(script)
 
     def _pickup_option(self, oid: str, then=()):
@@ -379,10 +415,11 @@ class Expert:
         r, h = w.obj(rid), w.obj(held)
         planner = {"objectId": held, "receptacleObjectId": rid, "coordinateObjectId": self._coord(held),
                    "coordinateReceptacleObjectId": self._coord(rid), "forceVisible": True}
-        self._begin("PutObject", [_arg(h.object_type), _arg(r.object_type)], planner,
-                    StepInfo("PutObject", h.object_type, recep=r.object_type,
-                             opened=r.object_type if closed else ""))
+        step = StepInfo("PutObject", h.object_type, recep=r.object_type, opened=r.object_type if closed else "")
+        self._begin("PutObject", [_arg(h.object_type), _arg(r.object_type)], planner, step)
         self._run(script)
+        if not closed:  # where it landed, relative to a neighbour in view
+            step.landmark = self._landmark(held)
 
     def _put_option(self, rid: str, then=(), after=None):
         script, closed = self._put_script(rid)

@@ -23,7 +23,7 @@ import numpy as np
 # Several names per class, the first the most common. Classes not listed fall back to their
 # CamelCase split ("AlarmClock" -> "alarm clock").
 NAMES: dict[str, tuple[str, ...]] = {
-    "CounterTop": ("counter", "countertop", "kitchen counter"),
+    "CounterTop": ("counter", "countertop"),
     "Fridge": ("fridge", "refrigerator"),
     "SinkBasin": ("sink", "sink basin", "basin"),
     "Sink": ("sink",),
@@ -186,7 +186,7 @@ class StepInfo:
     (the destination of a GotoLocation, the object of a Pickup/Put/Heat/..., the lamp of a
     Toggle). recep: the receptacle (destination of a Put, the source of a Pickup).
     nav: the low-level actions of a GotoLocation. opened: class of a container that was opened
-    (and closed) as part of this subgoal, '' if none.
+    (and closed) as part of this subgoal, '' if none. landmark: see below.
     """
 
     action: str
@@ -194,6 +194,9 @@ class StepInfo:
     recep: str = ""
     nav: tuple[str, ...] = ()
     opened: str = ""
+    # A nearby object that tells this instance from others, as seen by the agent:
+    # (relation, class), relation one of 'left of', 'right of', 'behind', 'in front of'.
+    landmark: tuple[str, str] | None = None
 
 
 @dataclass
@@ -335,6 +338,13 @@ def _step_text(ann: _Annotator, step: StepInfo, task: TaskInfo) -> str:
             return ann.pick((f"open the {c}, take out the {obj} and close the {c}",
                              f"open the {c}, grab the {obj}, then shut the {c}",
                              f"take the {obj} out of the {c} and close it"))
+        if step.landmark and ann.rng.random() < 0.7:
+            rel, lm = step.landmark
+            rel = {"left of": "to the left of", "right of": "to the right of"}.get(rel, rel)
+            where = f" on the {src}" if src and preposition(step.recep) == "on" and ann.rng.random() < 0.5 else ""
+            return ann.pick((f"pick up the {obj} {rel} the {ann.name(lm)}{where}",
+                             f"take the {obj} that is {rel} the {ann.name(lm)}{where}",
+                             f"grab the {obj} {rel} the {ann.name(lm)}"))
         if src:
             return ann.pick((f"pick up the {obj} from the {src}", f"take the {obj} off the {src}",
                              f"grab the {obj} {preposition(step.recep)} the {src}",
@@ -346,10 +356,15 @@ def _step_text(ann: _Annotator, step: StepInfo, task: TaskInfo) -> str:
         if step.opened:
             c = ann.name(step.opened)
             return ann.pick((f"open the {c}, put the {obj} inside and close it",
-                             f"place the {obj} in the {c} and shut the door",
+                             f"place the {obj} in the {c} and close it",
                              f"open the {c}, put the {obj} in and close the {c}"))
-        return ann.pick((f"put the {obj} {p} the {dst}", f"place the {obj} {p} the {dst}",
+        text = ann.pick((f"put the {obj} {p} the {dst}", f"place the {obj} {p} the {dst}",
                          f"set the {obj} down {p} the {dst}", f"leave the {obj} {p} the {dst}"))
+        if step.landmark and ann.rng.random() < 0.5:
+            rel, lm = step.landmark
+            rel = {"left of": "to the left of", "right of": "to the right of"}.get(rel, rel)
+            text += f", {rel} the {ann.name(lm)}"
+        return text
     if a == "HeatObject":
         m = ann.name("Microwave")
         return ann.pick((f"heat the {obj} in the {m}, then take it out",
