@@ -93,3 +93,11 @@ def test_every_task_type_has_a_goal_sentence():
                         object_sliced=not tt.startswith("look"))
         for ann in annotate(task, _steps(), n=3, seed=0):
             assert len(tokenize(ann["task_desc"])) >= 4
+
+
+def test_a_landmark_tells_the_instance_apart():
+    step = StepInfo("PickupObject", "Mug", recep="CounterTop", landmark=("left of", "CoffeeMachine"))
+    texts = [a["high_descs"][0] for seed in range(10) for a in annotate(TASK, [step], n=3, seed=seed)]
+    named = [t for t in texts if "to the left of the coffee" in t]
+    assert len(named) >= len(texts) // 2, texts
+    assert not any("right" in t for t in texts)
