@@ -63,7 +63,7 @@ def _frames_array(frames: list, where: str, expected: int) -> np.ndarray:
     rgb = np.stack([np.asarray(getattr(f, "rgb", f), np.uint8) for f in frames]) if frames else None
     if rgb is None or len(rgb) != expected:
         got = 0 if rgb is None else len(rgb)
-        raise RuntimeError(f"{where}: the replay gave {got} frames, expected {expected} (len(low_actions) + 1)")
+        raise FeatureError(f"{where}: the replay gave {got} frames, expected {expected} (len(low_actions) + 1)")
     return rgb
 
 
@@ -106,14 +106,13 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
             done_files += len(variants) - len(todo)
             if not todo:
                 continue
-            traj = ref.load()
-            n = len(traj["plan"]["low_actions"]) + 1
-            jobs.append((ref, traj, todo, n))
+            n = len(ref.load()["plan"]["low_actions"]) + 1
+            jobs.append((ref, todo, n))  # the trajectory is re-read when its turn comes (memory)
             total_frames += n * len(todo)
 
     def prepare(job):
-        ref, traj, todo, n = job
-        frames = resize_frames(_frames_array(source(traj, cfg.env.frame_size), str(ref.path), n), pcfg.image_size)
+        ref, todo, n = job
+        frames = resize_frames(_frames_array(source(ref.load(), cfg.env.frame_size), str(ref.path), n), pcfg.image_size)
         return {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
 
     written = 0
@@ -121,7 +120,7 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
     bar = tqdm(total=total_frames, unit="frame", desc="features", disable=not progress, smoothing=0.1)
     with ThreadPoolExecutor(1) as pool:
         pending = pool.submit(prepare, jobs[0]) if jobs else None
-        for i, (ref, traj, todo, n) in enumerate(jobs):
+        for i, (ref, todo, n) in enumerate(jobs):
             variants = pending.result()
             pending = pool.submit(prepare, jobs[i + 1]) if i + 1 < len(jobs) else None
             store = FeatureStore(ref.dir)
