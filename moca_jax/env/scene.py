@@ -371,11 +371,11 @@ def _component(free: np.ndarray, start) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # the procedural generator
 
-ROOM_SIZES = {  # (width range, depth range) in metres
-    "kitchen": ((4.5, 6.5), (4.0, 6.0)),
-    "living_room": ((5.0, 7.0), (4.5, 6.5)),
-    "bedroom": ((4.5, 6.0), (4.0, 5.5)),
-    "bathroom": ((3.0, 4.0), (2.75, 3.75)),
+ROOM_SIZES = {  # (width range, depth range) in metres; roughly ALFRED's floor plans
+    "kitchen": ((5.5, 8.0), (5.0, 7.0)),
+    "living_room": ((6.0, 8.5), (5.5, 7.5)),
+    "bedroom": ((5.0, 7.0), (4.5, 6.5)),
+    "bathroom": ((3.25, 4.5), (3.0, 4.25)),
 }
 
 

@@ -9,7 +9,7 @@ from moca_jax import alfred_spec
 from moca_jax.env import Env, Task, generate_scene, goal_conditions_met
 
 SCENES = (1, 10, 17, 28, 203, 219, 226, 302, 308, 321, 404, 424)
-STEPS = 240
+STEPS = 220
 S = 80
 
 
@@ -53,6 +53,28 @@ def plausible_action(world, oid, rng):
     return options[rng.integers(len(options))] if options else "PickupObject"
 
 
+def scripted_slice(env):
+    """Yield (action, target) to pick up a knife and slice something, teleporting between."""
+    w = env.world
+    knives = [k for k, o in w.objects.items() if o.object_type in ("Knife", "ButterKnife") and not w.is_hidden(k)]
+    food = [k for k, o in w.objects.items() if o.cls.sliceable and not w.is_hidden(k)]
+    for knife in knives:
+        poses = env.interaction_poses(knife, max_renders=6)
+        if not poses:
+            continue
+        env.teleport(poses[0])
+        yield "PickupObject", knife
+        if w.held != knife:
+            return
+        for f in food:
+            poses = env.interaction_poses(f, max_renders=6)
+            if poses:
+                env.teleport(poses[0])
+                yield "SliceObject", f
+                return
+        return
+
+
 def check_invariants(world, obs, before_ids):
     objs = world.objects
     ids = set(objs)
@@ -89,8 +111,16 @@ def test_random_actions_keep_the_invariants():
         receps = sorted({o.object_type for o in scene.objects if o.cls.receptacle})
         tasks = [Task(tt, kinds[rng.integers(len(kinds))], receps[rng.integers(len(receps))], "Bowl", "DeskLamp",
                       bool(rng.random() < 0.3)) for tt in alfred_spec.TASK_TYPES]
-        for _ in range(STEPS):
+        for step in range(STEPS):
             world = env.world
+            if step == STEPS // 2 and world.held is None:
+                # once per scene a scripted knife -> slice episode, so slicing is always exercised
+                for a, oid in scripted_slice(env):
+                    before_ids = set(world.objects)
+                    obs, info = env.step(a, env.observation().mask_of(oid))
+                    if info.success:
+                        n_success[a] += 1
+                    check_invariants(world, obs, before_ids)
             before_ids = set(world.objects)
             before = obs
             if rng.random() < 0.05:  # jump next to a random object so that interactions happen
