@@ -455,7 +455,6 @@ class Renderer:
             return [p]
         if t == "Faucet":
             b.box(p, (cx - 0.02, y0, cz - 0.02, cx + 0.02, y1, cz + 0.02), col)
-            fb, _ = _split(box, f, 1.0)
             dx, dz = {0: (0, 0.12), 180: (0, -0.12), 90: (0.12, 0), 270: (-0.12, 0)}[f]
             b.box(p, (min(cx, cx + dx) - 0.02, y1 - 0.04, min(cz, cz + dz) - 0.02,
                       max(cx, cx + dx) + 0.02, y1, max(cz, cz + dz) + 0.02), col)

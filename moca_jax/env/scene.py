@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import colorsys
 import copy
-import dataclasses
 import hashlib
 import math
 import random
@@ -441,7 +440,7 @@ class _Builder:
             return False
         return not any(_overlap(rect, b, gap) for b in self.blockers)
 
-    def place_on_wall(self, width: float, depth: float, walls=None, gap_range=(0.0, 0.5)):
+    def place_on_wall(self, width: float, depth: float, walls=None):
         """Find (wall, u0) where a unit of this width/depth fits along a wall; or None."""
         walls = list(walls if walls is not None else range(4))
         self.rng.shuffle(walls)
@@ -506,10 +505,10 @@ class _Builder:
         self.blockers.append(rect)
         return self.add(cls, rect, 0.0, height or c.size[1], facing, colour=colour)
 
-    def wall_unit(self, cls: str, walls=None, gap=(0.0, 0.5)) -> SceneObject | None:
+    def wall_unit(self, cls: str, walls=None) -> SceneObject | None:
         c = cat.get(cls)
         sx, _, sz = c.size
-        spot = self.place_on_wall(sx, sz, walls, gap)
+        spot = self.place_on_wall(sx, sz, walls)
         if spot is None:
             return None
         wall, u0 = spot

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from moca_jax import alfred_spec
-from moca_jax.env import objects as cat
 from moca_jax.env.world import World
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from moca_jax import alfred_spec
 from moca_jax.env import objects as cat
 from moca_jax.env.scene import (CAMERA_HEIGHT, GRID, HORIZONS, AgentPose, Scene, SceneObject,
-                                find_place, footprint, sliced_object_id, surface)
+                                find_place, footprint, sliced_object_id)
 
 VISIBILITY_DISTANCE = 1.5  # THOR's visibilityDistance in ALFRED (gen/constants.py)
 BAD_MASK = "Bad interact mask. Couldn't locate target object"

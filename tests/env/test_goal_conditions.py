@@ -6,7 +6,6 @@ import pytest
 
 from moca_jax.env import Task, TaskError, World, goal_conditions_met, goal_satisfied, subgoal_satisfied
 from moca_jax.env.scene import build_scene, new_object
-from moca_jax.env.world import World as _W  # noqa: F401  (same class; keeps the import explicit)
 
 
 def kitchen():
