@@ -221,8 +221,21 @@ def _video_recorder(spec: dict, items: Sequence[WorkItem], episodes):
 
 def _fingerprint(cfg: Config, agent: str, run_dir: str | None, which: str) -> dict:
     ev = {k: v for k, v in to_dict(cfg.eval).items() if k not in _NEUTRAL_EVAL_KEYS}
+    step = None
+    if agent == "model":
+        # the checkpoint's step: a run that trained on since the partial evaluation is another model
+        from moca_jax.training.checkpoints import RunCheckpoints
+
+        ck = RunCheckpoints(run_dir, create=False)
+        try:
+            step = ck.step(which)
+        finally:
+            ck.close()
+        if step is None:
+            raise EvalError(f"run {str(run_dir)!r} has no {which!r} checkpoint yet (still training, "
+                            "or choose --which latest/best_seen/best_unseen)")
     return {"agent": agent, "run_dir": str(Path(run_dir).resolve()) if run_dir else None,
-            "which": which if agent == "model" else None, "eval": ev,
+            "which": which if agent == "model" else None, "checkpoint_step": step, "eval": ev,
             "frame_size": cfg.env.frame_size}
 
 
