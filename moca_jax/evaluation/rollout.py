@@ -49,7 +49,9 @@ def error_summary(exc: BaseException) -> tuple[str, str]:
 
 
 def subgoal_items(traj: dict) -> list[int]:
-    """high_idx of every subgoal that ALFRED's subgoal evaluation reports."""
+    """high_idx of every subgoal that ALFRED's subgoal evaluation reports (none for test files)."""
+    if "plan" not in traj:
+        return []
     return [sg["high_idx"] for sg in traj["plan"]["high_pddl"]
             if sg["discrete_action"]["action"] in SUBGOAL_TYPES]
 
