@@ -295,6 +295,7 @@ class Renderer:
         lines = []
         sc = ap.floor_scale
         if ap.floor_pattern == "checker":
+            sc = max(sc, 0.5)  # every tile is a polygon: keep their number (and the cost) bounded
             for i in range(int(math.ceil(W / sc))):
                 for j in range(int(math.ceil(D / sc))):
                     if (i + j) % 2:
