@@ -77,11 +77,11 @@ class FakeEnv:
 
     @property
     def plan(self):
-        return self.traj["plan"]["low_actions"]
+        return self.traj.get("plan", {}).get("low_actions", [])
 
     def step(self, action, mask):
         self.n_steps += 1
-        if self.traj["sim"].get("raise_at_step") == self.n_steps:
+        if self.traj.get("sim", {}).get("raise_at_step") == self.n_steps:
             raise RuntimeError("fake env exploded")
         ok, target = False, None
         if self.progress < len(self.plan) and action == self.plan[self.progress]["discrete_action"]["action"]:
@@ -113,7 +113,7 @@ def write_dataset(root: Path, trajs: dict[str, list[dict]]) -> Path:
     for split, items in trajs.items():
         entries = []
         for traj in items:
-            task = f"{traj['task_type']}-X-None-Y-1/trial_{traj['task_id']}"
+            task = f"{traj.get('task_type', 'test')}-X-None-Y-1/trial_{traj['task_id']}"
             path = root / split / task / "traj_data.json"
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(traj))

@@ -127,3 +127,20 @@ def test_videos_and_leaderboard_export(data, tmp_path):
         {"action": "PutObject", "objectId": "Obj|0", "receptacleObjectId": "Obj|0", "forceAction": True,
          "placeStationary": True},
     ]
+
+
+def test_test_split_runs_unscored_for_the_leaderboard(tmp_path):
+    from moca_jax.evaluation.export import export_actions
+    from moca_jax.evaluation.report import format_report
+
+    t = make_traj("t0", PLAN, high=HIGH)
+    test_traj = {k: t[k] for k in ("task_id", "scene", "turk_annotations", "images")}  # ALFRED's test format
+    data = write_dataset(tmp_path / "d", {"tests_seen": [test_traj]})
+    res = evaluate(cfg(), agent="random", data_root=data, splits=["tests_seen"], out_dir=tmp_path / "o",
+                   progress=False, env_factory=FAKE, subgoals=True)
+    m = res["tests_seen"]["all"]
+    assert m["episodes"] == 2 and m["errors"] == 0 and m["scored"] is False
+    assert "n/a" in format_report(res, "random")
+    dump = export_actions({"tests_seen": load_records(tmp_path / "o", "tests_seen")}, tmp_path / "a.json")
+    assert [list(d) for d in dump["tests_seen"]] == [["t0"], ["t0"]]
+    assert all(len(d["t0"]) > 0 for d in dump["tests_seen"])
