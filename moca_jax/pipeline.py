@@ -122,11 +122,22 @@ def _check_alfred_root(cfg: Config, root: Path, splits: Sequence[str]) -> None:
                             f"expected <root>/<split>/<task>/<trial>/traj_data.json")
 
 
+def _check_alfred_features(samples: Sequence[Any]) -> None:
+    missing = sorted({str(x.features) for x in samples if not x.features.is_file()})
+    if missing:
+        raise PipelineError(
+            f"{len(missing)} feature file(s) missing under the ALFRED root, e.g. {missing[0]}; "
+            f"convert ALFRED's feat_conv.pt of each trajectory with `python -m moca_jax.perception "
+            f"convert-feat <traj>/feat_conv.pt <traj>/features/orig.npy --length T+1` (colour-swap "
+            f"variants likewise, or train with --set data.da=false)")
+
+
 def prepare(cfg: Config, progress: bool = True) -> Prepared:
     """Build what is missing for `cfg` (see the module docstring) and return its samples."""
     from moca_jax.data.batching import Collator, split_samples
     from moca_jax.data.preprocess import VOCAB_FILE, options_from_config, preprocess_root
     from moca_jax.data.schema import DataError
+    from moca_jax.perception.convert import WeightsError
 
     d = cfg.data
     root = Path(d.root)
@@ -137,7 +148,7 @@ def prepare(cfg: Config, progress: bool = True) -> Prepared:
         t0 = time.perf_counter()
         try:
             return fn()
-        except DataError as e:
+        except (DataError, WeightsError, FileNotFoundError) as e:
             raise PipelineError(str(e)) from None
         finally:
             timings[name] = time.perf_counter() - t0
@@ -150,23 +161,27 @@ def prepare(cfg: Config, progress: bool = True) -> Prepared:
         root, d.splits_file or None, splits, progress=progress, vocab_from=d.vocab_from,
         train_split=d.train_split, options=options_from_config(d)))
 
-    def encoder():
-        from moca_jax.perception.pretrain import ensure_encoder
-
-        return ensure_encoder(cfg)
-
-    weights = stage("encoder", encoder)
-
-    def features():
-        from moca_jax.perception.encoder import load_encoder
-        from moca_jax.perception.features import extract_features
-
-        enc = load_encoder(cfg.perception, path=weights)
-        return extract_features(cfg, root, splits, progress=progress, encoder=enc)
-
-    stage("features", features)
     train = split_samples(d, pre.splits[d.train_split], train=True)
     valid = {s: split_samples(d, pre.splits[s], train=False) for s in d.valid_splits}
+
+    if d.source == "sim":
+        def encoder():
+            from moca_jax.perception.pretrain import ensure_encoder
+
+            return ensure_encoder(cfg, progress=progress)
+
+        weights = stage("encoder", encoder)
+
+        def features():
+            from moca_jax.perception.encoder import load_encoder
+            from moca_jax.perception.features import extract_features
+
+            enc = load_encoder(cfg.perception, path=weights)
+            return extract_features(cfg, root, splits, progress=progress, encoder=enc)
+
+        stage("features", features)
+    else:  # ALFRED's frames are not here to encode: the features must have been converted
+        _check_alfred_features([*train, *(x for v in valid.values() for x in v)])
     if not train:
         raise PipelineError(f"{root / d.train_split}: the training split has no annotations")
     vocab_path = root / VOCAB_FILE  # written by preprocessing
