@@ -27,7 +27,7 @@ def add_arguments(parser) -> None:
     g.add_argument("--env-steps", type=int, default=400, help="steps per scene (default 400)")
     g.add_argument("--env-scenes", default=",".join(map(str, DEFAULT_SCENES)),
                    help="comma-separated scene numbers (default: two per room kind, one seen, one unseen)")
-    g.add_argument("--env-seed", type=int, default=0)
+    g.add_argument("--env-seed", type=int, default=0, help="scene seed and action-mix seed (default 0)")
 
 
 def _percentiles(xs) -> tuple[float, float]:
