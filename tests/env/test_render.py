@@ -146,3 +146,25 @@ def test_iter_trajectory_frames_replays_the_same_frames():
     bad["plan"]["low_actions"][0]["discrete_action"] = {"action": "PickupObject", "args": {"mask": [[0, 5]]}}
     with pytest.raises(ReplayError, match=r"low_actions\[0\]"):
         list(iter_trajectory_frames(bad, S))
+
+
+def test_env_task_queries_after_replay():
+    env = start(2, 0)
+    traj, _ = _replay_traj(env)
+    apple = traj["plan"]["low_actions"][1]["discrete_action"]  # the PickupObject step
+    assert apple["action"] == "PickupObject"
+    target = env.world.held
+    traj["plan"]["high_pddl"] = [
+        {"high_idx": 0, "discrete_action": {"action": "PickupObject", "args": ["apple"]},
+         "planner_action": {"action": "PickupObject", "objectId": target}},
+        {"high_idx": 1, "discrete_action": {"action": "NoOp", "args": []}, "planner_action": {"action": "End"}}]
+    replay = Env(S)
+    frames = iter_trajectory_frames(traj, S, env=replay)
+    next(frames)
+    assert not replay.subgoal_satisfied(0)
+    for _ in frames:
+        pass
+    assert replay.subgoal_satisfied(0) and replay.subgoal_satisfied(1)
+    assert replay.goal_conditions() == (0, 1) and not replay.goal_satisfied()  # held, not on a counter
+    with pytest.raises(IndexError):
+        replay.subgoal_satisfied(2)
