@@ -715,16 +715,28 @@ class Renderer:
         return np.rint(q).astype(np.int32)
 
     def _draw(self, rgb, inst, node: _Parts, C, R, iid=None):
-        if not node.compiled:
-            node.compile()
-        if len(node.V) == 0:
+        self._draw_many(rgb, inst, [node], C, R, iid)
+
+    def _draw_many(self, rgb, inst, nodes: list[_Parts], C, R, iid=None):
+        """Draw nodes in order; their vertices are transformed and projected in one batch."""
+        nodes = [n if n.compiled else n.compile() for n in nodes]
+        nodes = [n for n in nodes if len(n.V)]
+        if not nodes:
             return
-        iid = int(node.iid if iid is None else iid)
-        Pc = (node.V - C) @ R.T
+        V = np.concatenate([n.V for n in nodes]) if len(nodes) > 1 else nodes[0].V
+        Pc_all = (V - C) @ R.T
+        Q_all = self._q(Pc_all)
+        off = 0
+        for node in nodes:
+            nv = len(node.V)
+            self._emit(rgb, inst, node, C, Pc_all[off:off + nv], Q_all[off:off + nv],
+                       int(node.iid if iid is None else iid))
+            off += nv
+
+    def _emit(self, rgb, inst, node: _Parts, C, Pc, Q, iid: int):
         Z = Pc[:, 2]
-        Q = self._q(Pc)
         zmin = np.minimum.reduceat(Z, node.starts)
-        facing = node.two_sided | (np.einsum("ij,ij->i", C - node.v0, node.normals) > 1e-9)
+        facing = node.two_sided | (((C - node.v0) * node.normals).sum(1) > 1e-9)
         n = len(node.kinds)
         if node.sortable and n > 1:
             d = ((node.centroids - C) ** 2).sum(1)
@@ -919,8 +931,7 @@ class Renderer:
                 pos[sel] = np.arange(len(sel))
                 r = pos[rel] if len(rel) else rel
                 r = r[(r >= 0).all(1)] if len(r) else r
-                for k in self._order(boxes[sel], C, r):
-                    self._draw(rgb, inst, nodes[sel[k]], C, R)
+                self._draw_many(rgb, inst, [nodes[sel[k]] for k in self._order(boxes[sel], C, r)], C, R)
         if world.held is not None:
             self._draw_held(rgb, inst, world, C, R)
         return rgb, inst
