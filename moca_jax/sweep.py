@@ -300,9 +300,19 @@ def run_evaluation(cfg: Config, run_dir: Path, out_dir: Path) -> dict:
                     splits=list(cfg.data.valid_splits), out_dir=out_dir)
 
 
-def run_prepare(cfg: Config) -> None:
-    from moca_jax.pipeline import prepare
-    prepare(cfg)
+def run_prepare(cfg: Config, *, data: bool = True, segmenter: bool = False) -> None:
+    """Build the shared inputs: dataset + features (`data`) and the learned instance segmenter
+    (`segmenter`; otherwise the first evaluations would all train it at once)."""
+    if data:
+        from moca_jax.pipeline import prepare
+        prepare(cfg)
+    if segmenter:
+        from moca_jax.perception.pretrain import ensure_segmenter
+        ensure_segmenter(cfg)
+
+
+def _needs_segmenter(u: Unit) -> bool:
+    return (not u.evaluated and u.cfg.model.ocl and u.cfg.eval.mask_generator == "learned")
 
 
 def execute_group(units: list[Unit], train_fn: Callable | None = None,
@@ -426,18 +436,22 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dic
         return []
     # The dataset and features are shared by all rows: build them once, before any worker
     # starts, so that parallel workers never race on generating them.
-    prepared = set()
+    shared: dict[str, dict] = {}
     for g in todo:
         key = config_hash(g[0].cfg, sections=DATA_SECTIONS)
-        if key not in prepared and not g[0].trained:
-            try:
-                run_prepare(g[0].cfg)
-            except Exception as e:  # noqa: BLE001 -- no row of this dataset can run: say why once
-                traceback.print_exc()
-                err = f"data preparation failed: {type(e).__name__}: {e}"
-                return [{"train_key": u.train_key, "eval_key": u.eval_key, "error": err}
-                        for grp in todo for u in grp]
-            prepared.add(key)
+        need = shared.setdefault(key, {"cfg": g[0].cfg, "data": False, "segmenter": False})
+        need["data"] |= not g[0].trained
+        need["segmenter"] |= any(_needs_segmenter(u) for u in g)
+    for need in shared.values():
+        if not (need["data"] or need["segmenter"]):
+            continue
+        try:
+            run_prepare(need["cfg"], data=need["data"], segmenter=need["segmenter"])
+        except Exception as e:  # noqa: BLE001 -- no row of this dataset can run: say why once
+            traceback.print_exc()
+            err = f"data preparation failed: {type(e).__name__}: {e}"
+            return [{"train_key": u.train_key, "eval_key": u.eval_key, "error": err}
+                    for grp in todo for u in grp]
     records: list[dict] = []
     bar = tqdm(total=len(todo), desc="sweep runs", unit="run", disable=not progress)
     if jobs <= 1:

@@ -82,7 +82,7 @@ def fake_evaluate(cfg, run_dir, out_dir):
     return {split: {"all": m} for split in cfg.data.valid_splits}
 
 
-def fake_prepare(cfg):
+def fake_prepare(cfg, *, data=True, segmenter=False):
     pass
 
 
