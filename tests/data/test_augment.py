@@ -121,3 +121,26 @@ def test_variant_names_are_checked():
     for bad in ("colorswap", "autoaug0", "flip1", ""):
         with pytest.raises(ValueError, match="feature variant"):
             A.check_variant(bad)
+
+
+def test_matches_pillow_where_installed():
+    """The operations are PIL's (ImageOps/ImageEnhance/transform), bit for bit; runs where Pillow is."""
+    Image = pytest.importorskip("PIL.Image")
+    from PIL import ImageEnhance, ImageOps
+
+    img = (np.random.default_rng(0).integers(0, 256, (40, 52, 3)) // 2 + 40).astype(np.uint8)
+    P = Image.fromarray(img)
+    same = lambda mine, pil: np.testing.assert_array_equal(mine, np.asarray(pil))  # noqa: E731
+    same(A.equalize(img), ImageOps.equalize(P))
+    same(A.autocontrast(img), ImageOps.autocontrast(P))
+    same(A.posterize(img, 3), ImageOps.posterize(P, 3))
+    same(A.solarize(img, 100), ImageOps.solarize(P, 100))
+    for f in (0.1, 0.5, 1.7):
+        same(A.color(img, f), ImageEnhance.Color(P).enhance(f))
+        same(A.contrast(img, f), ImageEnhance.Contrast(P).enhance(f))
+        same(A.brightness(img, f), ImageEnhance.Brightness(P).enhance(f))
+        same(A.sharpness(img, f), ImageEnhance.Sharpness(P).enhance(f))
+    grey = (128, 128, 128)
+    same(A.shear_x(img, -0.27), P.transform(P.size, Image.AFFINE, (1, -0.27, 0, 0, 1, 0), fillcolor=grey))
+    same(A.shear_y(img, 0.25), P.transform(P.size, Image.AFFINE, (1, 0, 0, 0.25, 1, 0), fillcolor=grey))
+    same(A.translate_x(img, 7.3), P.transform(P.size, Image.AFFINE, (1, 0, 7.3, 0, 1, 0), fillcolor=grey))
