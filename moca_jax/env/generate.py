@@ -49,7 +49,10 @@ def make_trajectory(split: str, index: int, seed: int, frame_size: int = spec.FR
     """Trajectory `index` of `split`: (relative folder `<task_dir>/<trial>`, traj dict)."""
     from moca_jax.env import expert
 
-    traj = expert.expert_trajectory(split, index, seed, frame_size=frame_size, env=env)
+    try:
+        traj = expert.expert_trajectory(split, index, seed, frame_size=frame_size, env=env)
+    except expert.ExpertFailure as e:  # (has not happened with the procedural scenes)
+        raise GenerateError(f"trajectory {split}[{index}] (seed {seed}): {e}") from None
     return f"{traj['sim']['task_dir']}/{traj['task_id']}", traj
 
 

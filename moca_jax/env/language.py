@@ -269,7 +269,8 @@ def path_segments(nav: tuple[str, ...] | list[str]) -> list[tuple[str, int]]:
 def _turn_phrase(ann: _Annotator, side: str) -> str:
     if side == "around":
         return ann.pick(("turn around", "turn around", "make a u-turn", "turn to face the other way"))
-    return ann.pick((f"turn {side}", f"turn {side}", f"turn to the {side}", f"go {side}", f"hang a {side}"))
+    return ann.pick((f"turn {side}", f"turn {side}", f"turn to the {side}", f"go {side}", f"hang a {side}",
+                     f"make a {side}", f"turn to your {side}"))
 
 
 def _forward_phrase(ann: _Annotator, n: int) -> str:
@@ -285,9 +286,9 @@ def _forward_phrase(ann: _Annotator, n: int) -> str:
                          "take a few steps forward"))
     if n <= 9:
         return ann.pick(("walk forward", "go straight", "walk straight ahead", "head forward",
-                         "move forward"))
+                         "move forward", "continue forward", "proceed ahead"))
     return ann.pick(("walk across the room", "go all the way forward", "walk straight a long way",
-                     "keep walking forward"))
+                     "keep walking forward", "cross the room", "walk to the far side of the room"))
 
 
 def describe_path(ann: _Annotator, nav, dest_cls: str) -> str:
@@ -348,7 +349,8 @@ def _step_text(ann: _Annotator, step: StepInfo, task: TaskInfo) -> str:
         if src:
             return ann.pick((f"pick up the {obj} from the {src}", f"take the {obj} off the {src}",
                              f"grab the {obj} {preposition(step.recep)} the {src}",
-                             f"pick up the {obj}"))
+                             f"pick up the {obj}", f"lift the {obj} from the {src}",
+                             f"take the {obj} from the {src}"))
         return ann.pick((f"pick up the {obj}", f"grab the {obj}", f"take the {obj}"))
     if a == "PutObject":
         dst = ann.name(step.recep)
@@ -359,7 +361,8 @@ def _step_text(ann: _Annotator, step: StepInfo, task: TaskInfo) -> str:
                              f"place the {obj} in the {c} and close it",
                              f"open the {c}, put the {obj} in and close the {c}"))
         text = ann.pick((f"put the {obj} {p} the {dst}", f"place the {obj} {p} the {dst}",
-                         f"set the {obj} down {p} the {dst}", f"leave the {obj} {p} the {dst}"))
+                         f"set the {obj} down {p} the {dst}", f"leave the {obj} {p} the {dst}",
+                         f"drop the {obj} {p} the {dst}", f"position the {obj} {p} the {dst}"))
         if step.landmark and ann.rng.random() < 0.5:
             rel, lm = step.landmark
             rel = {"left of": "to the left of", "right of": "to the right of"}.get(rel, rel)
@@ -370,23 +373,26 @@ def _step_text(ann: _Annotator, step: StepInfo, task: TaskInfo) -> str:
         return ann.pick((f"heat the {obj} in the {m}, then take it out",
                          f"put the {obj} in the {m}, turn it on, then take the {obj} back out",
                          f"warm the {obj} up in the {m} and remove it",
-                         f"cook the {obj} in the {m}"))
+                         f"cook the {obj} in the {m}", f"heat up the {obj} using the {m}"))
     if a == "CoolObject":
         f = ann.name("Fridge")
         return ann.pick((f"chill the {obj} in the {f}, then take it out",
                          f"put the {obj} in the {f} to cool it and take it back out",
-                         f"cool the {obj} in the {f}",
+                         f"cool the {obj} in the {f}", f"refrigerate the {obj} for a moment",
                          f"open the {f}, put the {obj} in, close it, then take the {obj} out again"))
     if a == "CleanObject":
         s = ann.name("SinkBasin")
         return ann.pick((f"rinse the {obj} in the {s}, then take it out",
                          f"put the {obj} in the {s}, turn the water on and off, and pick it up",
-                         f"wash the {obj} in the {s}", f"clean the {obj} under the faucet"))
+                         f"wash the {obj} in the {s}", f"clean the {obj} under the faucet",
+                         f"wash off the {obj} in the {s} and pick it back up"))
     if a == "SliceObject":
         return ann.pick((f"slice the {obj}", f"cut the {obj} with the knife",
-                         f"use the knife to slice the {obj}", f"cut the {obj} into slices"))
+                         f"use the knife to slice the {obj}", f"cut the {obj} into slices",
+                         f"slice up the {obj}", f"chop the {obj}"))
     if a == "ToggleObject":
-        return ann.pick((f"turn on the {obj}", f"switch on the {obj}", f"turn the {obj} on"))
+        return ann.pick((f"turn on the {obj}", f"switch on the {obj}", f"turn the {obj} on",
+                         f"switch the {obj} on", f"click on the {obj}", f"light the {obj}"))
     raise ValueError(f"no step template for high-level action {a!r}")
 
 
@@ -402,32 +408,37 @@ def _goal_text(ann: _Annotator, task: TaskInfo) -> str:
     t = task.task_type
     if t == "pick_and_place_simple":
         opts = [f"put {article(obj)} {p} the {par}", f"place {article(obj)} {p} the {par}",
-                f"move {article(obj)} to the {par}"]
+                f"move {article(obj)} to the {par}", f"take {article(obj)} to the {par}",
+                f"bring {article(obj)} over to the {par}"]
         if task.object_sliced:
             opts.append(f"put a sliced {names_for(task.object_target)[0]} {p} the {par}")
         return ann.pick(opts)
     if t == "pick_two_obj_and_place":
         objs = plural(obj)
         return ann.pick((f"put two {objs} {p} the {par}", f"place two {objs} {p} the {par}",
-                         f"move a pair of {objs} to the {par}", f"put both {objs} {p} the {par}"))
+                         f"move a pair of {objs} to the {par}", f"put both {objs} {p} the {par}",
+                         f"carry two {objs} to the {par}"))
     if t == "look_at_obj_in_light":
         lamp = ann.name(task.toggle_target)
         return ann.pick((f"look at {article(obj)} under the {lamp}",
                          f"examine the {obj} by the light of the {lamp}",
                          f"hold the {obj} and turn on the {lamp}",
-                         f"inspect {article(obj)} in the light of a {lamp}"))
+                         f"inspect {article(obj)} in the light of a {lamp}",
+                         f"look at the {obj} with the {lamp} on"))
     if t == "pick_clean_then_place_in_recep":
         return ann.pick((f"put a clean {obj} {p} the {par}", f"rinse {article(obj)} and put it {p} the {par}",
                          f"wash the {obj} and place it {p} the {par}",
-                         f"place a washed {obj} {p} the {par}"))
+                         f"place a washed {obj} {p} the {par}", f"put a rinsed {obj} {p} the {par}"))
     if t == "pick_heat_then_place_in_recep":
         return ann.pick((f"put a heated {obj} {p} the {par}", f"heat {article(obj)} and put it {p} the {par}",
                          f"place a warm {obj} {p} the {par}",
-                         f"microwave the {obj} and set it {p} the {par}"))
+                         f"microwave the {obj} and set it {p} the {par}",
+                         f"put a hot {obj} {p} the {par}"))
     if t == "pick_cool_then_place_in_recep":
         return ann.pick((f"put a chilled {obj} {p} the {par}", f"cool {article(obj)} and put it {p} the {par}",
                          f"place a cold {obj} {p} the {par}",
-                         f"chill the {obj} in the fridge and put it {p} the {par}"))
+                         f"chill the {obj} in the fridge and put it {p} the {par}",
+                         f"put a refrigerated {obj} {p} the {par}"))
     if t == "pick_and_place_with_movable_recep":
         m = ann.name(task.mrecep_target)
         mp = preposition(task.mrecep_target)
