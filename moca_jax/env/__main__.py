@@ -52,8 +52,8 @@ def _cmd_generate(args) -> int:
                            frame_size=args.frame_size, progress=not args.quiet)
     dt = time.perf_counter() - t0
     total = sum(counts.values())
-    print(f"wrote {total} trajectories ({', '.join(f'{k}={v}' for k, v in counts.items())}) "
-          f"to {out} in {dt:.1f} s; split file {out / 'splits.json'}")
+    print(f"{total} trajectories ({', '.join(f'{k}={v}' for k, v in counts.items())}) ready in {out} "
+          f"after {dt:.1f} s (existing valid ones kept); split file {out / 'splits.json'}")
     return 0
 
 

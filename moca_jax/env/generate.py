@@ -61,27 +61,30 @@ def trial_name(split: str, index: int, seed: int) -> str:
     return trajlib.trial_id("sim", split, index, seed)
 
 
-def find_existing(out: Path, split: str, index: int, seed: int) -> str | None:
+def find_existing(out: Path, split: str, index: int, seed: int,
+                  frame_size: int = spec.FRAME_SIZE) -> str | None:
     """`<task_dir>/<trial>` of a complete, valid trajectory already on disk, else None."""
     trial = trial_name(split, index, seed)
     found = None
     for f in sorted((out / split).glob(f"*/{trial}/{TRAJ_FILE}")):
-        if found is None and _valid_existing(f):
+        if found is None and _valid_existing(f, frame_size):
             found = f"{f.parent.parent.name}/{trial}"
         else:  # broken, or made by another simulator version: it is replaced
             f.unlink()
     return found
 
 
-def _valid_existing(path: Path) -> bool:
+def _valid_existing(path: Path, frame_size: int) -> bool:
     """An existing trajectory counts as done only if it parses, passes the schema check and was
-    made by this version of the simulator (its scenes, rules, renderer and expert)."""
+    made by this version of the simulator (its scenes, rules, renderer and expert) at this frame
+    size (its masks are drawn on that frame)."""
     try:
         traj = json.loads(path.read_text())
         trajlib.check_traj(traj, str(path))
     except (OSError, ValueError, KeyError, TypeError):
         return False
-    return traj.get("sim", {}).get("simulator") == trajlib.simulator_fingerprint()
+    sim = traj.get("sim", {})
+    return sim.get("simulator") == trajlib.simulator_fingerprint() and sim.get("frame_size") == frame_size
 
 
 _WORKER_ENV = None  # one Env per process, reused across its jobs
@@ -130,7 +133,7 @@ def generate_dataset(out_dir, counts: dict[str, int], seed: int, workers: int = 
     todo = []
     for split, n in counts.items():
         for i in range(n):
-            rel = find_existing(out, split, i, seed)
+            rel = find_existing(out, split, i, seed, frame_size)
             if rel is None:
                 todo.append((str(out), split, i, seed, frame_size))
             else:

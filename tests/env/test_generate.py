@@ -83,7 +83,7 @@ def test_full_env_replay_of_the_generated_trajectories(serial):
 def test_cli_generate_replay_and_errors(serial, capsys, tmp_path):
     assert main(["generate", "--out", str(serial), "--seed", "11", "--quiet"]
                 + [f"--split={k}={v}" for k, v in COUNTS.items()]) == 0
-    assert "wrote 9 trajectories" in capsys.readouterr().out
+    assert "9 trajectories" in capsys.readouterr().out
     assert main(["replay", str(serial), "--split", "valid_unseen", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "all" in out and "100.0%" in out
