@@ -13,6 +13,7 @@ import math
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from moca_jax.models.layers import Linear
 
@@ -41,18 +42,23 @@ class DynamicFilters(nn.Module):
     deferred: bool = False
 
     @nn.compact
-    def __call__(self, frames_BhwC, lang_BD):
+    def __call__(self, frames_BhwC, lang_SBD):
+        """frames (B, h, w, C); lang (..., B, D), e.g. both streams stacked as (S, B, D): the
+        frames are shared, never copied per stream. Returns (..., B, h*w*n_df)."""
         B, h, w, C = frames_BhwC.shape
+        lead = lang_SBD.shape[:-2]
         k, N = self.kernel, self.n_df
         # MOCA's n_df heads Linear(2*dhid -> C) fused into one Dense (same init, same count).
-        raw = Linear(N * k * k * C, self.torch_init, deferred=self.deferred, name="heads")(lang_BD)
-        filt = jnp.tanh(raw.reshape(B, N, k * k * C))
+        raw = Linear(N * k * k * C, self.torch_init, deferred=self.deferred, name="heads")(lang_SBD)
+        filt = jnp.tanh(raw.reshape(lead + (B, N, k * k * C)))
         # F.normalize(p=2, eps=1e-12): x / max(||x||, eps).
         norm = jnp.sqrt(jnp.sum(filt * filt, axis=-1, keepdims=True))
         filt = filt / jnp.maximum(norm, 1e-12)
         if k == 1:
-            out = pointwise_filters(frames_BhwC, jnp.swapaxes(filt, 1, 2))
+            out = jnp.einsum("bhwc,...bnc->...bhwn", frames_BhwC, filt)
         else:
-            kernel = filt.reshape(B, N, k, k, C).transpose(0, 2, 3, 4, 1)
-            out = per_sample_conv(frames_BhwC, kernel)
-        return (out / math.sqrt(k * k * C)).reshape(B, h * w * N)
+            n = int(np.prod(lead)) if lead else 1
+            kernel = filt.reshape((n * B, N, k, k, C)).transpose(0, 2, 3, 4, 1)
+            frames = jnp.broadcast_to(frames_BhwC, (n, B, h, w, C)).reshape(n * B, h, w, C)
+            out = per_sample_conv(frames, kernel).reshape(lead + (B, h, w, N))
+        return (out / math.sqrt(k * k * C)).reshape(lead + (B, h * w * N))

@@ -110,9 +110,8 @@ class DecoderCell(nn.Module):
             enc, keys, mask = lang[s]
             wl[s], _ = attend(enc, keys, q, mask)
         if self.cfg.df:
-            wl_all = jnp.concatenate([wl[s] for s in self.streams], axis=0)
-            vis_all = jnp.concatenate([visual] * S, axis=0)
-            v = dict(zip(self.streams, jnp.split(self.dyn_filters(vis_all, wl_all), S, axis=0)))
+            v_all = self.dyn_filters(visual, jnp.stack([wl[s] for s in self.streams]))
+            v = {s: v_all[i] for i, s in enumerate(self.streams)}
         else:
             v = {s: visual for s in self.streams}
         new_state, outs = {}, {}
