@@ -139,3 +139,73 @@ def test_schema_matches_alfreds_own_files(dataset, alfred_valid_root):
         assert set(h) == {"discrete_action", "high_idx", "planner_action"}
         if a in real_planner and a != "PickupObject":  # ALFRED's Pickup sometimes lacks a recep
             assert set(h["planner_action"]) == real_planner[a], a
+
+
+def _subgoal_actions(t):
+    out = {}
+    for la in t["plan"]["low_actions"]:
+        out.setdefault(la["high_idx"], []).append(la["discrete_action"]["action"])
+    return out
+
+
+def test_plans_have_alfreds_shape(dataset):
+    """Heat/cool/clean as ALFRED's expert does them; containers opened and closed around
+    pickups and puts; sliced tasks fetch a knife, slice, put the knife down first."""
+    want = {"HeatObject": ["OpenObject", "PutObject", "CloseObject", "ToggleObjectOn", "ToggleObjectOff",
+                           "OpenObject", "PickupObject", "CloseObject"],
+            "CoolObject": ["OpenObject", "PutObject", "CloseObject", "OpenObject", "PickupObject", "CloseObject"],
+            "CleanObject": ["PutObject", "ToggleObjectOn", "ToggleObjectOff", "PickupObject"]}
+    seen = Counter()
+    for _, _, t in _trajs(dataset):
+        acts = _subgoal_actions(t)
+        high = t["plan"]["high_pddl"]
+        for h in high[:-1]:
+            a, low = h["discrete_action"]["action"], acts[h["high_idx"]]
+            seen[a] += 1
+            if a in want:
+                assert low == want[a], (a, low)
+            elif a == "GotoLocation":
+                assert set(low) <= set(spec.NAV_ACTIONS) and low
+            elif a in ("PickupObject", "PutObject"):
+                assert low in ([a], ["OpenObject", a, "CloseObject"]), (a, low)
+            elif a == "SliceObject":
+                assert low == ["SliceObject"]
+            elif a == "ToggleObject":
+                assert low == ["ToggleObjectOn"]
+        manip = [h["discrete_action"] for h in high if h["discrete_action"]["action"] != "GotoLocation"]
+        if t["pddl_params"]["object_sliced"]:
+            assert [m["action"] for m in manip[:3]] == ["PickupObject", "SliceObject", "PutObject"]
+            assert manip[0]["args"] == ["knife"] and manip[2]["args"][0] == "knife"
+        assert manip[-1]["action"] == "NoOp"
+    assert set(seen) == set(spec.HIGH_ACTIONS) - {"NoOp"}
+
+
+def test_sampler_balances_types_and_respects_affordances():
+    from moca_jax.env import objects as cat
+    from moca_jax.env.sampler import sample_task
+
+    tasks = [sample_task("train", i, 5) for i in range(35)] + [sample_task("valid_unseen", i, 5) for i in range(14)]
+    by_type = Counter(t.task_type for t in tasks)
+    assert set(by_type.values()) <= {5, 7} and set(by_type) == set(spec.TASK_TYPES)  # 5 train + 2 unseen each
+    for t in tasks:
+        assert scenelib.is_unseen(t.scene_num) == (t.split == "valid_unseen")
+        p = t.pddl_params
+        obj = cat.get(t.target_class)
+        assert obj.pickupable
+        if t.object_sliced:
+            assert cat.get(t.object_target).sliceable
+        if t.task_type == "look_at_obj_in_light":
+            assert p["toggle_target"] in cat.LAMPS and not p["parent_target"] and not t.object_sliced
+            continue
+        assert p["parent_target"] and not p["toggle_target"]
+        if t.task_type == "pick_and_place_with_movable_recep":
+            assert cat.can_hold(p["mrecep_target"], t.target_class) and cat.can_hold(p["parent_target"], p["mrecep_target"])
+        else:
+            assert not p["mrecep_target"] and cat.can_hold(p["parent_target"], t.target_class)
+        prop = {"pick_heat_then_place_in_recep": "heatable", "pick_cool_then_place_in_recep": "coolable",
+                "pick_clean_then_place_in_recep": "cleanable"}.get(t.task_type)
+        if prop:
+            assert getattr(obj, prop)
+        present = {o.object_type for o in t.scene.objects}
+        assert t.object_target in present and p["parent_target"] in present
+    assert sample_task("train", 3, 5) == sample_task("train", 3, 5)
