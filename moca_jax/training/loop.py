@@ -224,6 +224,23 @@ def evaluate_split(comp: Components, state, prepared, split: str, batch_size: in
 # the loop
 
 
+def _prepare_once(cfg: Config, progress: bool):
+    """`pipeline.prepare`; with several processes the first builds what is missing while the
+    others wait, then they read the cached result (no two writers on a shared data root)."""
+    from moca_jax import pipeline
+
+    if jax.process_count() == 1:
+        return pipeline.prepare(cfg, progress=progress)
+    from jax.experimental import multihost_utils
+
+    if _is_primary():
+        prepared = pipeline.prepare(cfg, progress=progress)
+        multihost_utils.sync_global_devices("moca_jax.prepare")
+        return prepared
+    multihost_utils.sync_global_devices("moca_jax.prepare")
+    return pipeline.prepare(cfg, progress=False)
+
+
 def _prepare_run_dir(cfg: Config, run_dir: Path, fresh: bool, vocab_path: Path) -> dict | None:
     """Create or check the run folder; returns the `latest` meta to resume from, or None."""
     ckpt_dir = run_dir / "checkpoints"
@@ -244,6 +261,10 @@ def _prepare_run_dir(cfg: Config, run_dir: Path, fresh: bool, vocab_path: Path) 
         except ConfigError as e:
             raise ResumeError(f"cannot resume {str(run_dir)!r}: {e}; start fresh with --fresh") from None
         diffs = config_differences(old, cfg)
+        run_vocab = run_dir / "vocab.json"
+        if run_vocab.is_file() and run_vocab.read_bytes() != Path(vocab_path).read_bytes():
+            diffs.append(f"the data's vocabulary {str(vocab_path)!r} differs from the run's "
+                         f"vocab.json (the data was rebuilt)")
         if diffs:
             raise ResumeError(
                 f"{str(run_dir)!r} holds a run with a different config, refusing to resume; "
@@ -272,8 +293,7 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
     sharding.enable_compilation_cache(t.compilation_cache)
     run_dir = run_dir_for(cfg, run_dir)
     if prepared is None:
-        from moca_jax import pipeline
-        prepared = pipeline.prepare(cfg, progress=progress)
+        prepared = _prepare_once(cfg, progress)
 
     mesh = sharding.make_mesh()
     sharding.check_batch_size(t.batch_size, mesh)
