@@ -12,6 +12,7 @@ Reference (MOCA's PyTorch code, same 2-core CPU, 2 threads): 1,680 ms/step at ba
 
 from __future__ import annotations
 
+import os
 import resource
 import statistics
 import time
@@ -49,15 +50,21 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
-def _time(fn, repeats: int, warmup: int) -> float:
+def _time(fn, repeats: int, warmup: int) -> tuple[float, float]:
+    """Median wall-clock ms and median process CPU ms (user + system, all threads) per call.
+
+    On a shared machine the wall time grows with the other processes' load; the CPU time
+    much less so: with 2 cores an unloaded run's wall time lies between cpu/2 and cpu.
+    """
     for _ in range(warmup):
         fn()
-    times = []
+    walls, cpus = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls) * 1e3, statistics.median(cpus) * 1e3
 
 
 def _bench_config(path: str, batch: int, args) -> dict:
@@ -89,19 +96,22 @@ def _bench_config(path: str, batch: int, args) -> dict:
         jax.block_until_ready(m["loss"])
         holder[0] = s
 
-    ms = _time(run, args.repeats, args.warmup)
+    ms, cpu_ms = _time(run, args.repeats, args.warmup)
     row = {"config": Path(path).stem, "batch": batch, "T": args.train_steps,
            "grads": "plain" if args.train_plain_grads else "deferred",
-           "params_M": count_params(params) / 1e6, "step_ms": ms, "compile_s": compile_s}
+           "params_M": count_params(params) / 1e6, "step_ms": ms, "step_cpu_ms": cpu_ms,
+           "compile_s": compile_s}
     if batch in PYTORCH_MS and Path(path).stem == "paper":
         row["speedup_vs_torch"] = PYTORCH_MS[batch] / ms
     if not args.train_no_decode:
-        row["decode_step_ms"] = _decode_latency(cfg, holder[0].params, b, vocab, args)
+        row["decode_step_ms"], row["decode_cpu_ms"] = _decode_latency(cfg, holder[0].params, b,
+                                                                      vocab, args)
     row["peak_rss_MB"] = _peak_rss_mb()
+    row["load_avg"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return row
 
 
-def _decode_latency(cfg, params, batch, vocab, args) -> float:
+def _decode_latency(cfg, params, batch, vocab, args) -> tuple[float, float]:
     model = build_model(cfg.model, vocab, train=False)
     one = jax.tree_util.tree_map(lambda x: x[:1], batch)
     enc = jax.jit(lambda p, b: model.apply({"params": p}, b, method=model.encode))(params, one)
@@ -122,7 +132,9 @@ def _decode_latency(cfg, params, batch, vocab, args) -> float:
 def run(args) -> list[dict]:
     configs = args.config or list(DEFAULT_CONFIGS)
     batches = args.batch or list(DEFAULT_BATCHES)
-    print(f"jax {jax.__version__} on {jax.devices()[0].platform}; "
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"jax {jax.__version__} on {jax.devices()[0].platform} ({os.cpu_count()} CPUs, "
+          f"load average {load:.1f} at start); "
           f"T={args.train_steps}, goal={args.train_goal_len}, instr={args.train_instr_len} tokens, "
           f"{args.train_grid}x{args.train_grid}x512 frames, vocab {args.train_vocab}")
     rows = []
