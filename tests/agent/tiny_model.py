@@ -33,6 +33,14 @@ def tiny_model(*overrides: str):
         enc = m.encode(batch)
         return m.decode_step(enc, enc["carry"], feats, prev)
 
+    # Shapes by tracing only (compiling the real initialiser costs ~10x more); the tests check
+    # mechanics, not learning, so seeded scaled-normal weights do.
     rngs = {"params": jax.random.PRNGKey(0), "dropout": jax.random.PRNGKey(1)}
-    params = jax.jit(lambda r: model.init(r, batch, feats, prev, method=init))(rngs)["params"]
-    return cfg, vocab, jax.device_get(params)
+    shapes = jax.eval_shape(lambda r: model.init(r, batch, feats, prev, method=init), rngs)["params"]
+    rng = np.random.default_rng(0)
+
+    def fill(s):
+        fan_in = s.shape[0] if len(s.shape) > 1 else 1
+        return (rng.standard_normal(s.shape) / np.sqrt(fan_in)).astype(s.dtype)
+
+    return cfg, vocab, jax.tree_util.tree_map(fill, shapes)
