@@ -135,8 +135,9 @@ def encoder_for(run_cfg, rows: int):
     return load_encoder(run_cfg.perception, path=path, batch_size=rows)
 
 
-def make_mask_generator(eval_cfg, run_cfg):
-    """The OCL mask generator named by `eval.mask_generator` (perception package)."""
+def make_mask_generator(eval_cfg, cfg):
+    """The OCL mask generator named by `eval.mask_generator` (perception package); 'learned'
+    uses `cfg.perception`'s segmenter (trained on the simulator's frames if missing)."""
     from moca_jax.perception import masks
 
     kind = eval_cfg.mask_generator
@@ -146,7 +147,7 @@ def make_mask_generator(eval_cfg, run_cfg):
         if not eval_cfg.precomputed_dir:
             raise ValueError("eval.mask_generator='precomputed' needs eval.precomputed_dir")
         return masks.PrecomputedMasks(eval_cfg.precomputed_dir)
-    return masks.load_learned_masks(run_cfg)
+    return masks.load_learned_masks(cfg)
 
 
 def build_model_agent(cfg, run_dir: str | Path, *, which: str = "best_seen", oe_feed: str | None = None,
@@ -158,6 +159,7 @@ def build_model_agent(cfg, run_dir: str | Path, *, which: str = "best_seen", oe_
     rows = cfg.eval.batch_episodes
     encoder = encoder or encoder_for(run_cfg, rows)
     if run_cfg.model.ocl and mask_generator is None:
-        mask_generator = make_mask_generator(cfg.eval, run_cfg)
+        # the caller's config (the run's plus overrides): --set perception.segmenter_weights=... works
+        mask_generator = make_mask_generator(cfg.eval, cfg)
     policy = ModelPolicy(run_cfg, vocab, params, encoder, rows=rows)
     return ModelAgent(policy, mask_generator, cfg.eval, ocl=run_cfg.model.ocl, oe_feed=oe_feed)
