@@ -2,8 +2,9 @@
 
 Departures from the paper, all for speed: smaller hidden sizes, 112x112 encoder input (a 4x4
 feature grid) pretrained briefly on the simulator's frames, 100 training trajectories with one
-colour-swap variant (200 samples per epoch), 6 epochs, and coarse length buckets (two time and
-two language buckets: few shapes, so few jit compiles, at the price of some padding).
+colour-swap variant (600 samples per epoch: 3 annotations each), 4 epochs, and coarse length
+buckets (two time and two language buckets: few shapes, so few jit compiles, at the price of
+some padding).
 """
 
 from moca_jax.config import Config
@@ -32,9 +33,9 @@ def get_config() -> Config:
     cfg.perception.segmenter_steps = 300
     cfg.perception.segmenter_batch_size = 8
     cfg.train.lr = 1e-3
-    cfg.train.epochs = 6
+    cfg.train.epochs = 4
     cfg.train.batch_size = 8
-    cfg.train.lr_decay_epochs = 4
+    cfg.train.lr_decay_epochs = 3
     cfg.train.log_every = 5
     cfg.eval.max_steps = 150
     return cfg

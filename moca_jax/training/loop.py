@@ -267,8 +267,8 @@ def _prepare_run_dir(cfg: Config, run_dir: Path, fresh: bool, vocab_path: Path) 
                          f"vocab.json (the data was rebuilt)")
         if diffs:
             raise ResumeError(
-                f"{str(run_dir)!r} holds a run with a different config, refusing to resume; "
-                f"differing keys: {'; '.join(diffs)}. Run with the same config to resume, or "
+                f"{str(run_dir)!r} holds a run of another config or data, refusing to resume; "
+                f"differences: {'; '.join(diffs)}. Run with the same config to resume, or "
                 f"start over with --fresh (train(..., fresh=True)) or another --run-dir")
     if _is_primary():
         run_dir.mkdir(parents=True, exist_ok=True)
