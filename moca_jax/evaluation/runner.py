@@ -39,8 +39,10 @@ PRESETS: dict[str, list[str]] = {
     "leaderboard": ["eval.max_steps=1000", "eval.max_fails=10"],
 }
 
-# Eval settings that do not change any episode's result (so a resume may change them).
-_NEUTRAL_EVAL_KEYS = ("workers", "batch_episodes", "max_episodes")
+# Eval settings that do not change any episode's result (so a resume may change them). Not
+# batch_episodes: batched matmuls round differently, which can flip a near-tied argmax late in
+# a long episode, so a resume keeps the lockstep size.
+_NEUTRAL_EVAL_KEYS = ("workers", "max_episodes")
 
 
 class EvalError(RuntimeError):
