@@ -4,10 +4,13 @@ instance segmenter, on this machine's CPU/accelerator.
 Weights are random with the real shapes (speed does not depend on their values). Encoder rows
 time `FrozenEncoder.encode` on uint8 300x300 frames, resize and normalisation included; the
 segmenter rows time the network alone and the full `detect` (network + connected components
-+ masks at 300x300).
++ masks at 300x300; give trained weights with --features-segmenter-weights for a realistic
+figure). `load_1m` is the machine's 1-minute load average when the row was measured.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -22,6 +25,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--features-segmenter-size", type=int, default=128,
                         help="segmenter resolution (default: perception.segmenter_size)")
     parser.add_argument("--features-segmenter-width", type=int, default=16)
+    parser.add_argument("--features-segmenter-weights", default="",
+                        help="trained segmenter .npz (the detect row depends on what the net predicts: random "
+                             "weights give many tiny components)")
 
 
 def run(args) -> list[dict]:
@@ -33,6 +39,7 @@ def run(args) -> list[dict]:
     batches = args.batch or [32]
     rows = []
     rng = np.random.default_rng(0)
+    load = os.getloadavg()[0]  # the machine is shared: say how busy it was
     device = jax.devices()[0].platform
     for size in getattr(args, "features_sizes", [224, 112]):
         for b in batches:
@@ -41,20 +48,25 @@ def run(args) -> list[dict]:
             t = measure(lambda: enc.encode(frames), repeats=args.repeats, warmup=args.warmup)
             rows.append({"model": "encoder ResNet-18", "input": f"{size}x{size}", "grid": f"{enc.grid}x{enc.grid}x512",
                          "batch": b, "device": device, "frames_per_s": b / t["median_s"],
-                         "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"]})
+                         "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"], "load_1m": load})
     s = getattr(args, "features_segmenter_size", 128)
     w = getattr(args, "features_segmenter_width", 16)
+    weights = getattr(args, "features_segmenter_weights", "")
     for b in batches:
-        seg = Segmenter(init_params(w, s), size=s, width=w, batch_size=b, score_threshold=0.0, min_pixels=0)
+        if weights:
+            seg = Segmenter.from_file(weights, batch_size=b)
+            s, w = seg.size, seg.width
+        else:
+            seg = Segmenter(init_params(w, s), size=s, width=w, batch_size=b)
         frames = rng.integers(0, 256, (b, FRAME, FRAME, 3), dtype=np.uint8)
         small = frames[:, :s, :s]
         t = measure(lambda: jax.block_until_ready(seg._predict(seg.params, small)), repeats=args.repeats,
                     warmup=args.warmup)
         rows.append({"model": f"segmenter net (width {w})", "input": f"{s}x{s}", "grid": f"{s}x{s}x120", "batch": b,
                      "device": device, "frames_per_s": b / t["median_s"], "ms_per_frame": 1e3 * t["median_s"] / b,
-                     "first_call_s": t["first_s"]})
+                     "first_call_s": t["first_s"], "load_1m": load})
         t = measure(lambda: seg.detect(frames), repeats=max(1, args.repeats // 2), warmup=1)
         rows.append({"model": "segmenter detect (+CC, masks)", "input": f"{FRAME}->{s}", "grid": f"{FRAME}x{FRAME}",
                      "batch": b, "device": device, "frames_per_s": b / t["median_s"],
-                     "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"]})
+                     "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"], "load_1m": load})
     return rows
