@@ -3,7 +3,6 @@
 from dataclasses import dataclass
 
 import numpy as np
-import pytest
 
 from moca_jax.agent.ocl import IAState, mask_center, predicted_mask, select_instance
 

@@ -1,7 +1,6 @@
 """The baselines on the real simulator: the expert scores 100 %, the random agent runs; the CLI."""
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
