@@ -4,7 +4,8 @@ Runs `evaluation.runner.evaluate` on the first `--eval-episodes` episodes of a s
 temporary folder (nothing is resumed), once per lockstep size (`--batch`, default 1 and 4),
 one worker. Agents: the expert (the simulator's own cost) and, when a trained run exists
 (`--eval-run`, default runs/quick), the model. Wall-clock includes loading the run and the jit
-compiles (`first` group); `steps_per_s` counts executed agent steps.
+compiles (`first` group); `steps_per_s` counts executed agent steps. `--eval-set
+eval.mask_generator=oracle` skips the learned segmenter (trained on first use if missing).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ def add_arguments(parser):
     g.add_argument("--eval-split", default="valid_seen", help="split (default valid_seen)")
     g.add_argument("--eval-episodes", type=int, default=8, help="episodes per measurement (default 8)")
     g.add_argument("--eval-agents", default="expert,model", help="comma-separated agents (default expert,model)")
+    g.add_argument("--eval-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override for every row, e.g. eval.mask_generator=oracle (repeatable)")
 
 
 def _one(cfg, agent: str, run_dir, data_root, split: str, n: int, episodes: int) -> dict:
@@ -50,6 +53,7 @@ def run(args) -> list[dict]:
         run_dir = REPO / run_dir
     has_run = (run_dir / "config.json").is_file()
     cfg = read_config_json(run_dir / "config.json") if has_run else Config()
+    cfg = cfg.replace(*args.eval_set)
     data_root = args.eval_data or (cfg.data.root if has_run else None)
     if data_root and not Path(data_root).is_absolute():
         data_root = str(REPO / data_root)
