@@ -43,6 +43,7 @@ TRAIN_DONE = "sweep_train_done.json"
 EVAL_DONE = "sweep_eval_done.json"
 EVAL_RESULTS = "sweep_results.json"
 LOCK = "sweep.lock"
+SEGMENTER_LOCK = "segmenter.lock"
 
 
 class SweepError(RuntimeError):
@@ -300,15 +301,30 @@ def run_evaluation(cfg: Config, run_dir: Path, out_dir: Path) -> dict:
                     splits=list(cfg.data.valid_splits), out_dir=out_dir)
 
 
-def run_prepare(cfg: Config, *, data: bool = True, segmenter: bool = False) -> None:
-    """Build the shared inputs: dataset + features (`data`) and the learned instance segmenter
-    (`segmenter`; otherwise the first evaluations would all train it at once)."""
-    if data:
-        from moca_jax.pipeline import prepare
-        prepare(cfg)
-    if segmenter:
-        from moca_jax.perception.pretrain import ensure_segmenter
-        ensure_segmenter(cfg)
+def run_prepare(cfg: Config) -> None:
+    """Build the dataset and features shared by all rows (before any training starts)."""
+    from moca_jax.pipeline import prepare
+    prepare(cfg)
+
+
+def run_segmenter(cfg: Config) -> None:
+    """Make the learned instance segmenter the evaluations share (a no-op once it exists)."""
+    from moca_jax.perception.pretrain import ensure_segmenter
+    ensure_segmenter(cfg)
+
+
+def _segmenter_once(cfg: Config, lock_dir: Path, fn: Callable) -> None:
+    """Run `fn(cfg)` under a lock shared by all workers of all sweeps on this cache, so that the
+    segmenter is trained once, while other runs keep training, not once per parallel worker."""
+    while True:
+        owner = _lock(lock_dir, name=SEGMENTER_LOCK)
+        if owner is None:
+            break
+        time.sleep(5.0)
+    try:
+        fn(cfg)
+    finally:
+        (lock_dir / SEGMENTER_LOCK).unlink(missing_ok=True)
 
 
 def _needs_segmenter(u: Unit) -> bool:
@@ -316,7 +332,7 @@ def _needs_segmenter(u: Unit) -> bool:
 
 
 def execute_group(units: list[Unit], train_fn: Callable | None = None,
-                  eval_fn: Callable | None = None) -> list[dict]:
+                  eval_fn: Callable | None = None, seg_fn: Callable | None = None) -> list[dict]:
     """Train (unless cached) the model these units share, then evaluate each missing evaluation.
 
     Returns one record per unit: {"train_key", "eval_key", "error"?}. Exceptions are caught and
@@ -331,15 +347,16 @@ def execute_group(units: list[Unit], train_fn: Callable | None = None,
                  "error": f"busy: another sweep (pid {owner}) is computing this run; rerun afterwards"}
                 for u in units]
     try:
-        return _execute_locked(units, train_fn, eval_fn)
+        return _execute_locked(units, train_fn, eval_fn, seg_fn or run_segmenter)
     finally:
         (first.run_dir / LOCK).unlink(missing_ok=True)
 
 
-def _lock(run_dir: Path) -> int | None:
-    """Take the run's lock file; returns the owner's pid if another live process holds it."""
+def _lock(run_dir: Path, name: str = "") -> int | None:
+    """Take a lock file (the run's by default); returns the owner's pid if another live process
+    holds it, None once this process holds it."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    path = run_dir / LOCK
+    path = run_dir / (name or LOCK)
     for _ in range(2):
         try:
             fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
@@ -368,7 +385,8 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable) -> list[dict]:
+def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable,
+                    seg_fn: Callable) -> list[dict]:
     first = units[0]
     records = []
     try:
@@ -389,6 +407,8 @@ def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable) ->
             records.append({"train_key": u.train_key, "eval_key": u.eval_key})
             continue
         try:
+            if _needs_segmenter(u):
+                _segmenter_once(u.cfg, u.run_dir.parent, seg_fn)
             t0 = time.time()
             u.eval_dir.mkdir(parents=True, exist_ok=True)
             results = eval_fn(u.cfg, u.run_dir, u.eval_dir)
@@ -436,17 +456,13 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dic
         return []
     # The dataset and features are shared by all rows: build them once, before any worker
     # starts, so that parallel workers never race on generating them.
-    shared: dict[str, dict] = {}
+    shared: dict[str, Config] = {}
     for g in todo:
-        key = config_hash(g[0].cfg, sections=DATA_SECTIONS)
-        need = shared.setdefault(key, {"cfg": g[0].cfg, "data": False, "segmenter": False})
-        need["data"] |= not g[0].trained
-        need["segmenter"] |= any(_needs_segmenter(u) for u in g)
-    for need in shared.values():
-        if not (need["data"] or need["segmenter"]):
-            continue
+        if not g[0].trained:
+            shared.setdefault(config_hash(g[0].cfg, sections=DATA_SECTIONS), g[0].cfg)
+    for cfg in shared.values():
         try:
-            run_prepare(need["cfg"], data=need["data"], segmenter=need["segmenter"])
+            run_prepare(cfg)
         except Exception as e:  # noqa: BLE001 -- no row of this dataset can run: say why once
             traceback.print_exc()
             err = f"data preparation failed: {type(e).__name__}: {e}"
@@ -457,7 +473,7 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dic
     if jobs <= 1:
         for g in todo:
             bar.set_postfix_str(f"{g[0].row.key} seed {g[0].seed}")
-            records += execute_group(g, run_training, run_evaluation)
+            records += execute_group(g, run_training, run_evaluation, run_segmenter)
             bar.update(1)
     else:
         import concurrent.futures as cf
@@ -466,7 +482,7 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dic
         # spawn, not fork: JAX's runtime threads do not survive a fork. The two functions are
         # passed (by reference) so that a worker runs the same ones as this process.
         with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(execute_group, g, run_training, run_evaluation): g for g in todo}
+            futures = {pool.submit(execute_group, g, run_training, run_evaluation, run_segmenter): g for g in todo}
             for fut in cf.as_completed(futures):
                 try:
                     records += fut.result()

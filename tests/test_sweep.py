@@ -82,7 +82,11 @@ def fake_evaluate(cfg, run_dir, out_dir):
     return {split: {"all": m} for split in cfg.data.valid_splits}
 
 
-def fake_prepare(cfg, *, data=True, segmenter=False):
+def fake_prepare(cfg):
+    pass
+
+
+def fake_segmenter(cfg):
     pass
 
 
@@ -91,6 +95,7 @@ def fakes(monkeypatch):
     monkeypatch.setattr(sweep, "run_training", fake_train)
     monkeypatch.setattr(sweep, "run_evaluation", fake_evaluate)
     monkeypatch.setattr(sweep, "run_prepare", fake_prepare)
+    monkeypatch.setattr(sweep, "run_segmenter", fake_segmenter)
 
 
 def _calls(cache: Path, name: str) -> list[str]:
@@ -187,6 +192,7 @@ def test_parallel_jobs_match_serial(tmp_path, fakes):
 def test_results_in_the_wrong_format_are_an_error(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep, "run_training", fake_train)
     monkeypatch.setattr(sweep, "run_prepare", fake_prepare)
+    monkeypatch.setattr(sweep, "run_segmenter", fake_segmenter)
     monkeypatch.setattr(sweep, "run_evaluation", lambda cfg, run_dir, out_dir: {"valid_seen": {}})
     rc, cache, _ = _run(tmp_path, "--preset", "ia_oe", "--rows", "full")
     assert rc == 1
