@@ -4,7 +4,7 @@ Departures from the paper, all for speed: smaller hidden sizes, 112x112 encoder 
 feature grid) pretrained briefly on the simulator's frames, 100 training trajectories with one
 colour-swap variant (600 samples per epoch: 3 annotations each), 4 epochs, and coarse length
 buckets (two time and two language buckets: few shapes, so few jit compiles, at the price of
-some padding).
+some padding), and oracle instance masks at evaluation (see below).
 """
 
 from moca_jax.config import Config
@@ -38,4 +38,10 @@ def get_config() -> Config:
     cfg.train.lr_decay_epochs = 3
     cfg.train.log_every = 5
     cfg.eval.max_steps = 150
+    # The instance segmenter trained at CPU sizes is far from a Mask R-CNN (unseen-scene mean IoU
+    # ~0.04 at these step counts), which would hide every policy difference behind failed
+    # interactions. The quick config therefore localises with the simulator's ground-truth
+    # instances (OCL's class choice and instance association still decide which one);
+    # `--set eval.mask_generator=learned` evaluates with the learned segmenter instead.
+    cfg.eval.mask_generator = "oracle"
     return cfg
