@@ -5,7 +5,9 @@
   BatchNorm layers are left out (no batch statistics to carry in the train state).
 - `MaskDecoder` (`ocl=false`): Dense -> 7x7x64, [nearest x2, deconv 4/2] twice down to 16
   channels with ReLU, a last deconv to 1 channel (224x224), bilinear resize to `mask_size`
-  (ALFRED: 300). Again without its BatchNorms.
+  (ALFRED: 300). Again without its BatchNorms. For small masks (`mask_size` <= 112) the
+  parameter-free nearest upsamplings are skipped, so the same layers run at 112 or 56 pixels
+  instead of 224 (the decoder at 224 dominated the cost and memory of a CPU-sized step).
 """
 
 from __future__ import annotations
@@ -45,11 +47,12 @@ class MaskDecoder(nn.Module):
         # padding k-1-p = 2 on each side of the dilated input.
         deconv = lambda f, name: Conv(f, 4, ti, transpose=True, stride=2, padding=((2, 2), (2, 2)),
                                       name=name)
-        x = nn.relu(Linear(64 * 7 * 7, ti, name="d1")(cont_ND)).reshape(-1, 7, 7, 64)
-        x = nn.relu(deconv(32, "dconv3")(_upsample2(x)))
-        x = nn.relu(deconv(16, "dconv2")(_upsample2(x)))
-        x = deconv(1, "dconv1")(x)[..., 0]
         S = self.mask_size
+        n_upsample = 2 if S > 112 else 1 if S > 56 else 0  # output 224, 112 or 56 pixels
+        x = nn.relu(Linear(64 * 7 * 7, ti, name="d1")(cont_ND)).reshape(-1, 7, 7, 64)
+        x = nn.relu(deconv(32, "dconv3")(_upsample2(x) if n_upsample >= 1 else x))
+        x = nn.relu(deconv(16, "dconv2")(_upsample2(x) if n_upsample >= 2 else x))
+        x = deconv(1, "dconv1")(x)[..., 0]
         if x.shape[-1] != S:
             x = jax.image.resize(x, (x.shape[0], S, S), method="bilinear")
         return x
