@@ -1,7 +1,7 @@
 """MOCA as published: the hyperparameters of the paper's appendix (ICCV 2021).
 
 Adam 1e-3, 30 epochs, batch 16, dropout 0.2 on visual features and decoder states; the
-architecture and losses of MOCA's code (facts §1). The released code's own training settings
+architecture and losses of MOCA's code. The released code's own training settings
 are in `paper_code.py`. The decay schedule is not stated in the paper; the code's step decay
 (x0.1 every 10 epochs) is used.
 """

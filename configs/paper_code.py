@@ -1,4 +1,4 @@
-"""MOCA as its released code trains it (gistvision/moca train_seq2seq.py defaults, facts §1.2).
+"""MOCA as its released code trains it (gistvision/moca train_seq2seq.py defaults).
 
 Adam 1e-4 with x0.1 every 10 epochs, 50 epochs, batch 4, dropout 0.3 on frames and on both h
 and c, seed 123; 7 feature variants per training trajectory (original, 2 colour swaps,

@@ -78,7 +78,7 @@ class EnvConfig:
     # Interaction / visibility distance in metres (ALFRED's visibilityDistance: 1.5).
     reach: float = 1.5
     # Replicate ALFRED's operator-precedence quirk that empties the heated/cooled/cleaned set
-    # when a hook fires on an empty receptacle (facts §6). False = the sets only grow.
+    # when a hook fires on an empty receptacle. False = the sets only grow.
     alfred_state_reset: bool = False
     # GotoLocation subgoal criterion, in actions from the planned pose (MOCA's rewards.json: 5;
     # ALFRED HEAD: 3).
@@ -87,7 +87,7 @@ class EnvConfig:
 
 @dataclass
 class ModelConfig:
-    # --- MOCA's dimensions (facts §1.2) ---
+    # --- MOCA's dimensions ---
     demb: int = 100  # word and action embedding
     dhid: int = 512  # BiLSTM hidden per direction; decoders get 2*dhid
     attn_dim: int = 128  # ScaledDotAttn key/query size

@@ -184,7 +184,7 @@ GO = -1  # prev_action id of the first step: the learned `go` vector (contracts 
 
 
 class ModelAgent:
-    """MOCA's inference: greedy action, OE, and OCL + IA at interactions (facts §3).
+    """MOCA's inference: greedy action, OE, and OCL + IA at interactions.
 
     `eval_cfg` is the EvalConfig (oe, oe_epsilon, oe_feed, ia, mask_threshold); `ocl` is
     model.ocl; `mask_generator(obs) -> list[Detection]`; `oe_feed` may be overridden (the

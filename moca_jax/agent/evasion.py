@@ -1,4 +1,4 @@
-"""Obstruction evasion (OE): two variants behind `eval.oe` (facts §3.5, paper Eq. 9-10).
+"""Obstruction evasion (OE): two variants behind `eval.oe` (MOCA's released code; the paper's Eq. 9-10).
 
 - 'code'  : the released code's rule. If the frame is pixel-identical to the previous one and
             both the previous executed action and the current prediction are MoveAhead_25, take

@@ -1,4 +1,4 @@
-"""Object-centric localisation (OCL) and instance association (IA), NumPy side (facts §3.3).
+"""Object-centric localisation (OCL) and instance association (IA), NumPy side.
 
 At an interaction step the IPM's predicted class selects the mask generator's instances of that
 class; instance association picks one:

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from moca_jax.config import load_config
 from moca_jax.models import build_model, count_params

@@ -1,7 +1,7 @@
 """Image augmentation for MOCA's DA: colour swap and the AutoAugment ImageNet policy.
 
 NumPy/OpenCV re-implementations (no PIL) of the operations that MOCA/ABP apply to each frame
-before the frozen encoder (facts file section 2.4):
+before the frozen encoder:
 
 - colour swap: a random permutation of the RGB channels, drawn independently per frame, the
   identity included (probability 1/6), as ABP's `color_swap`;

@@ -1,8 +1,7 @@
 """Per-trajectory feature store: `<traj_dir>/features/<variant>.npy`, channels-last.
 
 One file per DA variant (`orig`, `colorswapK`, `autoaugK`), each `(T+1, h, w, C)` float16 or
-float32: frame t is the observation before low action t, the last one the final frame (facts
-file section 2.3). Files are written to a temporary name and renamed, and read memory-mapped.
+float32: frame t is the observation before low action t, the last one the final frame. Files are written to a temporary name and renamed, and read memory-mapped.
 `features/index.json` records, per variant, the key of what made it (the encoder and its input
 size), so a cache made with other weights is recognised as stale and rebuilt, never trusted.
 

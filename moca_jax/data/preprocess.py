@@ -1,6 +1,6 @@
 """ALFRED's `pp` numericalisation, one record per language annotation, cached beside the data.
 
-For annotation `r` of a trajectory (facts §4.5):
+For annotation `r` of a trajectory:
 - `lang_goal`: tokens of `task_desc` + `<<goal>>`;
 - `lang_instr`: one token list per `high_descs` sentence, then the sentence `[<<stop>>]`;
 - `action_low`: the low actions' ids (`alfred_spec.ACTION_TO_ID`) with `<<stop>>` appended (T+1);

@@ -1,9 +1,9 @@
-"""ALFRED's leaderboard action dump (facts §3.1): {'tests_seen': [{task_id: [api_action, ...]}], ...}.
+"""ALFRED's leaderboard action dump: {'tests_seen': [{task_id: [api_action, ...]}], ...}.
 
 `leaderboard.py` appends the THOR API call of every executed step for which `va_interact`
 produced one: every navigation step, and every interaction whose mask located a target (a bad
-mask gives no API call). The server replays these calls. API dicts follow `to_thor_api_exec`
-(facts §3.4); PutObject names the held object, which is tracked from the successful pickups.
+mask gives no API call). The server replays these calls. API dicts follow `to_thor_api_exec`;
+PutObject names the held object, which is tracked from the successful pickups.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""ALFRED's evaluation metrics, exactly as `models/eval/eval_task.py` computes them (facts §5, §3.7).
+"""ALFRED's evaluation metrics, exactly as `models/eval/eval_task.py` computes them.
 
 This is the project's one metrics module. Per episode, an `EpisodeResult` record (a plain dict,
 one JSON line in the results file) holds:

@@ -1,6 +1,6 @@
 """Rollouts: N episodes stepped in lockstep through an agent, as ALFRED's eval drivers do.
 
-Per episode (facts §3.6): STOP ends the episode before executing (it is not a step); every other
+Per episode: STOP ends the episode before executing (it is not a step); every other
 decision is executed and counts as a step `t`, failed or not; a failed step increments `fails`;
 the episode ends at `fails >= max_fails` or `t >= max_steps`. Success and goal conditions are read
 once from the final state.
@@ -8,7 +8,7 @@ once from the final state.
 Departure from MOCA (deliberate): an episode whose code raises is *recorded* as a failure with
 its error and a traceback summary, instead of being silently dropped from the metrics.
 
-Subgoal evaluation (facts §3.7): for every subgoal of a reported type, replay the expert's low
+Subgoal evaluation: for every subgoal of a reported type, replay the expert's low
 actions with `high_idx < eval_idx` (the model's state is advanced with them: teacher forcing),
 then let the agent act for up to `max_steps` more steps; success as soon as
 `env.subgoal_satisfied(eval_idx)`. `path_len` = agent steps taken (eval_subgoals.py's
@@ -26,7 +26,7 @@ import numpy as np
 from moca_jax.alfred_spec import STOP, SUBGOAL_TYPES, has_interaction
 from moca_jax.agent.agents import Agent, Decision, Episode, expert_action
 
-# ALFRED's number of goal conditions per task type (facts §6): only used when an episode raised
+# ALFRED's number of goal conditions per task type: only used when an episode raised
 # before the env could report its own count, so that the episode still weighs in GC.
 _BASE_CONDITIONS = {
     "pick_and_place_simple": 1, "pick_two_obj_and_place": 2, "look_at_obj_in_light": 2,

@@ -33,7 +33,7 @@ AGENTS = ("model", "expert", "random")
 RESULTS_FILE = "results.json"
 META_FILE = "eval_meta.json"
 
-# Step limits of MOCA's validation driver and of ALFRED's leaderboard script (facts §3.1).
+# Step limits of MOCA's validation driver and of ALFRED's leaderboard script.
 PRESETS: dict[str, list[str]] = {
     "valid": ["eval.max_steps=400", "eval.max_fails=10"],
     "leaderboard": ["eval.max_steps=1000", "eval.max_fails=10"],

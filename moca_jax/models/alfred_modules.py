@@ -1,4 +1,4 @@
-"""The ALFRED Seq2Seq baseline's parts that MOCA's ablations put back (facts §1.9, §1.10).
+"""The ALFRED Seq2Seq baseline's parts that MOCA's ablations put back.
 
 - `VisualEncoder` (`df=false`): ResnetVisualEncoder, 1x1 convs C -> 256 -> 64 with ReLU,
   flatten, Dense to the decoder's visual size (h*w*n_df, 147 for MOCA's 7x7 grid). ALFRED's

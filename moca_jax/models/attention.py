@@ -1,6 +1,6 @@
 """Language attention: self-attention pooling (encoder -> initial state) and ScaledDotAttn.
 
-MOCA's softmaxes run over every padded token (facts §1.3, §1.4, §8.2): encoder outputs are zero
+MOCA's softmaxes run over every padded token: encoder outputs are zero
 there, so a pad still gets a score (exp(bias) for the pooling, relu(b_key)·q for ScaledDotAttn).
 `mask` is None for that faithful behaviour, or the (B, L) valid-token mask to exclude pads.
 """

@@ -1,4 +1,4 @@
-"""Language-guided dynamic filters (MOCA's DynamicConvLayer, facts §1.4, §8.4).
+"""Language-guided dynamic filters (MOCA's DynamicConvLayer).
 
 n_df filters of size k x k x C are generated from the attended language (Dense, tanh,
 L2-normalised over the whole filter) and convolved with that sample's own visual features, then

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import flax.linen as nn
-import jax
 import jax.numpy as jnp
 
 from moca_jax.models.attention import SelfAttnPool
@@ -11,7 +10,7 @@ from moca_jax.models.layers import InputProjection, RecurrentCell
 
 
 class LanguageEncoder(nn.Module):
-    """nn.LSTM(demb, dhid, bidirectional) over packed tokens + SelfAttn pooling (facts §1.3).
+    """nn.LSTM(demb, dhid, bidirectional) over packed tokens + SelfAttn pooling.
 
     The backward direction starts at each sequence's own last token (`seq_lengths` with
     `reverse=True, keep_order=True`), so a sequence's outputs do not depend on how far it is

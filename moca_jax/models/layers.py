@@ -1,6 +1,6 @@
 """Building blocks: PyTorch-default initialisers, Dense/Embed/conv factories, fused LSTM cells.
 
-MOCA trains from PyTorch's default initialisation (facts §1.8). With `torch_init=True` every layer
+MOCA trains from PyTorch's default initialisation. With `torch_init=True` every layer
 here draws its parameters the way the corresponding torch layer would; with `torch_init=False`
 Flax's own defaults are used (a named departure).
 """

@@ -65,7 +65,7 @@ def visual_size(cfg: ModelConfig, h: int, w: int) -> int:
 
 
 class DecoderCell(nn.Module):
-    """One decoder step of every stream (facts §1.4) plus the tied action embedding and `go`."""
+    """One decoder step of every stream plus the tied action embedding and `go`."""
 
     cfg: ModelConfig
     train: bool = True

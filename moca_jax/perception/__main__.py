@@ -132,8 +132,6 @@ def _run(args) -> int:
         _print(extract_features(cfg, cfg.data.root, args.splits, progress=progress))
         return 0
     if args.command == "eval-masks":
-        import numpy as np
-
         from moca_jax.perception import masks
         from moca_jax.perception.pretrain import collect
         from moca_jax.perception.segmenter import evaluate_detections

@@ -1,6 +1,6 @@
 """Mask generators for object-centric localisation: `generator(obs) -> list[Detection]`.
 
-MOCA takes the instances of the predicted class from a 119-class Mask R-CNN (facts file 3.2);
+MOCA takes the instances of the predicted class from a 119-class Mask R-CNN;
 the agent's instance association then picks one (`moca_jax.agent.ocl`). Three generators share
 one interface, so perfect, learned and external perception can be compared:
 
@@ -21,7 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np

@@ -1,7 +1,7 @@
 """The learned instance segmenter: per-pixel class + instance boundary, then connected components.
 
 MOCA localises objects with a 119-class Mask R-CNN whose weights and training recipe were never
-released (facts file sections 3.2, 8.13). Here the segmenter is trained on the simulator's
+released. Here the segmenter is trained on the simulator's
 frames and instance ids (training split only) and is a small U-Net: the frame, resized to
 `segmenter_size`, gives per-pixel logits over the 119 classes plus one instance-boundary logit.
 Instances are the connected components of each predicted class with boundary pixels removed

@@ -347,7 +347,7 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
 
     def absorb(device_metrics, epoch: int) -> None:
         """Add one step's metrics to the log window; write a record at log steps."""
-        nonlocal window, window_steps
+        nonlocal window_steps
         host = _to_float(jax.device_get(device_metrics))
         for k, v in host.items():
             window[k] = window.get(k, 0.0) + v

@@ -1,4 +1,4 @@
-"""MOCA's training losses, exactly as its `compute_loss` (facts §1.7), each term returned.
+"""MOCA's training losses, exactly as its `compute_loss`, each term returned.
 
 - action: cross-entropy at real steps, summed and divided by ALL B*T entries (the padded ones
   count in the denominator, as MOCA's `.mean()` does);
@@ -14,7 +14,6 @@ instead of B*T, so that extra time padding never changes the loss.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import optax
 

@@ -1,4 +1,4 @@
-"""Both obstruction-evasion rules on constructed frames, features and logits (facts §3.5)."""
+"""Both obstruction-evasion rules on constructed frames, features and logits."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Instance association (facts §3.3) and the model-mask path, on constructed detections."""
+"""Instance association and the model-mask path, on constructed detections."""
 
 from dataclasses import dataclass
 

@@ -14,7 +14,7 @@ from moca_jax.data.stats import root_stats
 
 from tests.data.synth import make_traj, random_segments, write_root
 
-# ALFRED's published counts (facts file §4.1, §4.2).
+# ALFRED's published counts.
 PUBLISHED = {
     "valid_seen": (251, 820, {"pick_and_place_simple": 46, "pick_two_obj_and_place": 33, "look_at_obj_in_light": 29,
                               "pick_clean_then_place_in_recep": 37, "pick_heat_then_place_in_recep": 34,

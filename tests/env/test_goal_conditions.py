@@ -1,4 +1,4 @@
-"""Goal-condition counts of every task type on hand-built worlds, against ALFRED's rules (facts §6)."""
+"""Goal-condition counts of every task type on hand-built worlds, against ALFRED's rules."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""ALFRED's metrics against hand-computed values (facts §5, §3.7)."""
+"""ALFRED's metrics against hand-computed values."""
 
 import pytest
 

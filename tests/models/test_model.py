@@ -203,7 +203,7 @@ def test_vmapped_conv_equals_matmul_form():
 
 
 def test_position_major_flattening():
-    """MOCA's flat index is position * n_df + filter (facts §8.4)."""
+    """MOCA's flat index is position * n_df + filter."""
     from moca_jax.models.dynamic_filters import DynamicFilters
 
     mod = DynamicFilters(n_df=3, kernel=1)

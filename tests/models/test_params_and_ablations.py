@@ -13,7 +13,7 @@ from moca_jax.training.step import init_params, loss_and_grads
 from tests.conftest import CONFIGS
 from tests.models.util import tjit
 
-# MOCA's PyTorch model with a 2,360-word vocabulary (facts §1.9): 26,743,401 used parameters.
+# MOCA's PyTorch model with a 2,360-word vocabulary: 26,743,401 used parameters.
 # torch's LSTMs keep two biases (b_ih, b_hh) whose sum is all that matters; here each LSTM has
 # one: 2 decoder cells x 4*1024 + 2 encoders x 2 directions x 4*512 = 16,384 fewer.
 TORCH_PARAMS = 26_743_401

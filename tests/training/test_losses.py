@@ -1,4 +1,4 @@
-"""MOCA's losses against hand computations (facts §1.7)."""
+"""MOCA's losses against hand computations."""
 
 from __future__ import annotations
 
