@@ -545,6 +545,8 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
             if err:
                 run["error"] = err
             runs.append(run)
+        for run, u in zip(runs, by_row[row.key]):
+            run["offline"] = best_valid_record(u.run_dir)
         summary: dict[str, dict] = {}
         done = [r for r in runs if r["results"] is not None]
         for split in splits:
@@ -555,6 +557,12 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
                     if values:
                         mean, ci = mean_interval(values)
                         summary[split][k] = {"mean": mean, "ci95": ci, "n": len(values), "values": values}
+            for k in OFFLINE:
+                values = [100.0 * float(r["offline"][split][k]) for r in runs
+                          if r["offline"] and isinstance(r["offline"].get(split, {}).get(k), (int, float))]
+                if values:
+                    mean, ci = mean_interval(values)
+                    summary[split]["offline_" + k] = {"mean": mean, "ci95": ci, "n": len(values), "values": values}
             episodes = [r["results"][split]["all"].get("episodes") for r in done]
             if episodes:
                 summary[split]["episodes"] = episodes[0]
@@ -562,6 +570,40 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
                      "overrides": list(row.overrides), "paper": row.paper, "runs": runs,
                      "summary": summary})
     return rows
+
+
+# Teacher-forced validation figures the trainer logs (metrics.jsonl), read at the best_seen
+# checkpoint: a finer signal than success when every row's success is at the floor.
+OFFLINE = ("action_acc", "class_acc")
+
+
+def best_valid_record(run_dir: Path) -> dict | None:
+    """The last `kind == 'valid'` record flagged `best_seen` in the run's metrics.jsonl."""
+    best = None
+    try:
+        with open(run_dir / "metrics.jsonl") as f:
+            for line in f:
+                try:
+                    rec = json.loads(line)
+                except json.JSONDecodeError:
+                    continue
+                if rec.get("kind") == "valid" and rec.get("best_seen"):
+                    best = rec
+    except OSError:
+        return None
+    return best
+
+
+def offline_rows(summary_rows: list[dict], splits: tuple[str, ...]) -> list[dict]:
+    out = []
+    for r in summary_rows:
+        line: dict[str, str] = {"#": r["label"]}
+        line.update(r["columns"])
+        for split in splits:
+            for k, title in zip(OFFLINE, ("action acc", "class acc")):
+                line[f"{split_label(split)} {title}"] = _fmt_stat(r["summary"].get(split, {}).get("offline_" + k))
+        out.append(line)
+    return out
 
 
 def _fmt_stat(stat: dict | None) -> str:
@@ -623,6 +665,8 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
                           "episodes": " / ".join(str(r["summary"].get(s, {}).get("episodes", "-"))
                                                  for s in splits),
                           "error": run.get("error", "")})
+    lines += ["## Teacher-forced validation accuracy (trainer's metrics at the best_seen checkpoint, %)", "",
+              format_table(offline_rows(summary_rows, splits)), ""]
     lines += ["## Runs", "", format_table(times), ""]
     return "\n".join(lines)
 
