@@ -62,6 +62,13 @@ def fake_train(cfg, run_dir):
     if (run_dir.parent / "fail_fpp_false").exists() and not cfg.model.fpp:
         raise RuntimeError("simulated crash")
     (run_dir / "trained.txt").write_text("ok")
+    # Two validation records as the trainer logs them; the sweep reads the last best_seen one.
+    valid = {s: {"action_acc": 0.5, "class_acc": 0.25 + 0.25 * cfg.model.ocl} for s in cfg.data.valid_splits}
+    with open(run_dir / "metrics.jsonl", "w") as f:
+        f.write(json.dumps({"kind": "valid", "best_seen": True, **valid}) + "\n")
+        f.write(json.dumps({"kind": "train", "loss": 1.0}) + "\n")
+        f.write(json.dumps({"kind": "valid", "best_seen": False,
+                            **{s: {"action_acc": 0.9, "class_acc": 0.9} for s in cfg.data.valid_splits}}) + "\n")
     return run_dir
 
 
@@ -215,7 +222,7 @@ def test_table_layout_and_values(tmp_path, fakes):
     mean, ci = sweep.mean_interval(expected)
     assert a["mean"] == pytest.approx(mean) and a["ci95"] == pytest.approx(ci)
 
-    lines = (out / "table.md").read_text().split("## Runs")[0].splitlines()
+    lines = (out / "table.md").read_text().split("## Teacher")[0].splitlines()
     header = next(l for l in lines if l.startswith("| #"))
     cols = [c.strip() for c in header.strip("|").split("|")]
     assert cols[:5] == ["#", "FPP", "OCL", "DF", "DA"]
@@ -228,6 +235,9 @@ def test_table_layout_and_values(tmp_path, fakes):
     assert first[1:5] == ["✓"] * 4
     assert first[5] == f"{mean:.2f} ± {ci:.2f} ({mean / 2:.2f} ± {ci / 2:.2f})"
     assert first[6] == "25.85 (18.95)"  # the paper's row (a), val seen
+    offline = data["rows"][0]["summary"]["valid_unseen"]
+    assert offline["offline_action_acc"]["values"] == [50.0] * 3  # the best_seen record, not the last
+    assert data["rows"][7]["summary"]["valid_seen"]["offline_class_acc"]["mean"] == 25.0
     last = [c.strip() for c in body[7].strip("|").split("|")]
     assert last[1:5] == ["", "", "✓", ""] and last[10] == "0.40 (0.20)"
 
