@@ -316,4 +316,4 @@ def test_collect_computes_nothing(tmp_path, fakes):
     assert rc == 0
     assert len(_calls(cache, "train_calls.log")) == 1 and len(_calls(cache, "eval_calls.log")) == 1
     rows = json.loads((out / "sweep.json").read_text())["rows"]
-    assert [r["summary"]["valid_seen"] != {} for r in rows] == [True, False, False]
+    assert ["success_rate" in r["summary"]["valid_seen"] for r in rows] == [True, False, False]
