@@ -654,8 +654,10 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
              f"- seeds: {', '.join(map(str, meta['seeds']))} (train.seed)",
              f"- cells: mean ± 95 % t-interval half-width over seeds, path-length-weighted in "
              f"parentheses, percent; `(paper)` = the paper's value",
-             f"- wall time of this invocation: {meta['wall_s']:.0f} s; computed runs: "
-             f"{meta['computed']}, cached: {meta['cached']}", "",
+             (f"- collected from the run cache with --collect: {meta['cached']} of {meta['total']} runs finished"
+              if meta.get("collect") else
+              f"- wall time of this invocation: {meta['wall_s']:.0f} s; computed runs: "
+              f"{meta['computed']}, cached: {meta['cached']}"), "",
              format_table(table_rows(summary_rows, splits)), ""]
     times = []
     for r in summary_rows:
@@ -762,6 +764,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"preset": preset.name, "title": preset.title, "config": args.config,
             "overrides": args.overrides, "seeds": seeds, "cache": str(cache),
             "wall_s": time.time() - t0, "computed": len(units) - cached, "cached": cached,
+            "total": len(units), "collect": args.collect,
             "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "base_config": to_dict(base)}
     _write_json(out / "sweep.json", {**meta, "rows": summary_rows})
