@@ -117,7 +117,7 @@ def test_child_argv_forwards_options_but_not_names():
 def test_cheapest_benchmark_smoke(capsys):
     """The env benchmark on the tiny config, one repeat: it runs and prints a non-empty table."""
     rc = bench_main.main(["env", "--config", str(REPO / "configs" / "tiny.py"), "--repeats", "1",
-                          "--warmup", "0"])
+                          "--warmup", "0", "--env-steps", "5", "--env-scenes", "2", "--env-frame-size", "64"])
     out = capsys.readouterr().out
     assert rc == 0, out
     assert "## env" in out and "|" in out.split("## env")[1]

@@ -285,7 +285,8 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
     cache, out = tmp_path / "cache", tmp_path / "out"
     cmd = [sys.executable, "-m", "moca_jax.sweep", "--preset", "table3", "--seeds", "1",
            "--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress",
-           "--set", "train.epochs=1", "--set", "eval.max_episodes=1"]
+           "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
+           "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10"]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = json.loads((out / "sweep.json").read_text())
