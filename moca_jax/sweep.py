@@ -413,6 +413,12 @@ def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable,
             u.eval_dir.mkdir(parents=True, exist_ok=True)
             results = eval_fn(u.cfg, u.run_dir, u.eval_dir)
             _check_results(results, u.cfg)
+            # Episodes that raised (e.g. a trajectory file vanishing under a concurrent rewrite of
+            # the data root) would count as failures: never cache such a table row as finished.
+            errored = {s: int(results[s]["all"].get("errors") or 0) for s in u.cfg.data.valid_splits}
+            if any(errored.values()):
+                raise SweepError(f"episodes raised errors ({', '.join(f'{s}: {n}' for s, n in errored.items() if n)}); "
+                                 f"see the error field in {u.eval_dir}/<split>.jsonl, delete that folder to redo")
             _write_json(u.eval_dir / EVAL_RESULTS, results)
             _write_json(u.eval_dir / EVAL_DONE, {"eval_s": time.time() - t0, "finished": time.time(),
                                                  "overrides": list(u.row.overrides)})

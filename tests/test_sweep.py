@@ -318,3 +318,18 @@ def test_collect_computes_nothing(tmp_path, fakes):
     assert len(_calls(cache, "train_calls.log")) == 1 and len(_calls(cache, "eval_calls.log")) == 1
     rows = json.loads((out / "sweep.json").read_text())["rows"]
     assert ["success_rate" in r["summary"]["valid_seen"] for r in rows] == [True, False, False]
+
+
+def test_an_evaluation_with_errored_episodes_is_not_cached(tmp_path, monkeypatch):
+    def evaluate_with_errors(cfg, run_dir, out_dir):
+        m = {**fake_metrics(cfg), "errors": 2}
+        return {split: {"all": m} for split in cfg.data.valid_splits}
+
+    monkeypatch.setattr(sweep, "run_training", fake_train)
+    monkeypatch.setattr(sweep, "run_prepare", fake_prepare)
+    monkeypatch.setattr(sweep, "run_segmenter", fake_segmenter)
+    monkeypatch.setattr(sweep, "run_evaluation", evaluate_with_errors)
+    rc, cache, out = _run(tmp_path, "--preset", "ia_oe", "--rows", "full")
+    assert rc == 1
+    assert "episodes raised errors" in (out / "table.md").read_text()
+    assert not list(cache.glob("*/sweep_eval/*/" + sweep.EVAL_DONE))
