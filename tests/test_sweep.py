@@ -275,27 +275,37 @@ def _pipeline_available() -> bool:
 
 @pytest.mark.slow
 def test_table3_on_the_tiny_config_for_real(tmp_path):
+    """`--preset table3 --seeds 1 --config configs/tiny.py`, for real, in a subprocess.
+
+    By default only rows (a) and (h) run and are printed (every component on; one stream with
+    the mask decoder: both model paths and both DA settings); all 8 rows run with
+    MOCA_SWEEP_E2E=1 (about 10 min on a loaded 2-core machine, too slow for the
+    suite's budget)."""
     import subprocess
     import sys
 
     # Checked here, not in a skipif: spawned --jobs workers import this module and must stay light.
     if not _pipeline_available():
         pytest.skip("training / evaluation packages not in place yet")
-
+    every_row = os.environ.get("MOCA_SWEEP_E2E") == "1"
     cache, out = tmp_path / "cache", tmp_path / "out"
     cmd = [sys.executable, "-m", "moca_jax.sweep", "--preset", "table3", "--seeds", "1",
            "--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress",
            "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
            "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10"]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    if not every_row:
+        cmd += ["--rows", "a,h"]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = json.loads((out / "sweep.json").read_text())
-    assert [r["key"] for r in data["rows"]] == list("abcdefgh")
+    ran = list("abcdefgh") if every_row else ["a", "h"]
+    assert [r["key"] for r in data["rows"]] == ran
     for row in data["rows"]:
         for split in ("valid_seen", "valid_unseen"):
             stat = row["summary"][split]["success_rate"]
             assert stat["n"] == 1 and 0.0 <= stat["mean"] <= 100.0
-    assert sum(1 for l in proc.stdout.splitlines() if re.match(r"\| \([a-h]\)", l)) == 8
+    table = proc.stdout.split("## Teacher")[0]
+    assert sum(1 for l in table.splitlines() if re.match(r"\| \([a-h]\)", l)) == len(ran)
 
 
 def test_a_run_locked_by_a_live_sweep_is_skipped_and_a_stale_lock_taken_over(tmp_path, fakes):
