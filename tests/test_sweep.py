@@ -277,28 +277,24 @@ def _pipeline_available() -> bool:
 def test_table3_on_the_tiny_config_for_real(tmp_path):
     """`--preset table3 --seeds 1 --config configs/tiny.py`, for real, in a subprocess.
 
-    By default only rows (a) and (h) run and are printed (every component on; one stream with
-    the mask decoder: both model paths and both DA settings); all 8 rows run with
-    MOCA_SWEEP_E2E=1 (about 10 min on a loaded 2-core machine, too slow for the
-    suite's budget)."""
+    All 8 rows, trained for 2 steps and evaluated on 1 episode per split, in a data folder of
+    its own (about 1.5 min on 2 idle cores: configs/tiny.py compiles each model once)."""
     import subprocess
     import sys
 
     # Checked here, not in a skipif: spawned --jobs workers import this module and must stay light.
     if not _pipeline_available():
         pytest.skip("training / evaluation packages not in place yet")
-    every_row = os.environ.get("MOCA_SWEEP_E2E") == "1"
     cache, out = tmp_path / "cache", tmp_path / "out"
     cmd = [sys.executable, "-m", "moca_jax.sweep", "--preset", "table3", "--seeds", "1",
            "--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress",
            "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
-           "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10"]
-    if not every_row:
-        cmd += ["--rows", "a,h"]
+           "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10",
+           "--set", f"data.root={tmp_path / 'data'}"]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = json.loads((out / "sweep.json").read_text())
-    ran = list("abcdefgh") if every_row else ["a", "h"]
+    ran = list("abcdefgh")
     assert [r["key"] for r in data["rows"]] == ran
     for row in data["rows"]:
         for split in ("valid_seen", "valid_unseen"):
