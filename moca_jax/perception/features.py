@@ -52,6 +52,11 @@ def feature_key(encoder: FrozenEncoder, perception_cfg) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
+def trajectory_key(key: str, traj_path: str | os.PathLike) -> str:
+    """`key` plus the trajectory file's content: a regenerated trajectory gets new features."""
+    return hashlib.sha256(f"{key}:{file_digest(traj_path)}".encode()).hexdigest()[:12]
+
+
 def split_variants(cfg, split: str) -> tuple[str, ...]:
     """The DA variants a split gets: training all of `data.feature_variants`, others 'orig'."""
     if split == cfg.data.train_split and cfg.data.da:
@@ -102,16 +107,17 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
             store = FeatureStore(ref.dir)
             variants = split_variants(cfg, split)
             # ALFRED's features cannot be re-made here: any existing file is taken as it is.
-            todo = [v for v in variants if not store.has(v, None if cfg.data.source == "alfred" else key)]
+            wanted = None if cfg.data.source == "alfred" else trajectory_key(key, ref.path)
+            todo = [v for v in variants if not store.has(v, wanted)]
             done_files += len(variants) - len(todo)
             if not todo:
                 continue
             n = len(ref.load()["plan"]["low_actions"]) + 1
-            jobs.append((ref, todo, n))  # the trajectory is re-read when its turn comes (memory)
+            jobs.append((ref, todo, n, wanted))  # the trajectory is re-read when its turn comes (memory)
             total_frames += n * len(todo)
 
     def prepare(job):
-        ref, todo, n = job
+        ref, todo, n, _ = job
         frames = resize_frames(_frames_array(source(ref.load(), cfg.env.frame_size), str(ref.path), n), pcfg.image_size)
         return {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
 
@@ -120,13 +126,13 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
     bar = tqdm(total=total_frames, unit="frame", desc="features", disable=not progress, smoothing=0.1)
     with ThreadPoolExecutor(1) as pool:
         pending = pool.submit(prepare, jobs[0]) if jobs else None
-        for i, (ref, todo, n) in enumerate(jobs):
+        for i, (ref, todo, n, wanted) in enumerate(jobs):
             variants = pending.result()
             pending = pool.submit(prepare, jobs[i + 1]) if i + 1 < len(jobs) else None
             store = FeatureStore(ref.dir)
             store.clean()
             for v in todo:
-                store.write(v, encoder.encode(variants[v]), dtype=pcfg.feature_dtype, key=key)
+                store.write(v, encoder.encode(variants[v]), dtype=pcfg.feature_dtype, key=wanted or key)
                 written += 1
                 bar.update(n)
             bar.set_postfix(fps=f"{bar.n / max(time.perf_counter() - t0, 1e-9):.1f}")
@@ -137,4 +143,4 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
             "frames_per_s": total_frames / seconds if total_frames and seconds > 0 else 0.0}
 
 
-__all__ = ["extract_features", "feature_key", "split_variants", "file_digest"]
+__all__ = ["extract_features", "feature_key", "trajectory_key", "split_variants", "file_digest"]

@@ -1,5 +1,7 @@
 """Feature extraction: variants per split, deterministic, resumable, stale caches rebuilt."""
 
+import json
+
 import numpy as np
 
 from moca_jax.data import schema
@@ -46,8 +48,13 @@ def test_extract_deterministic_and_resumes(tmp_path, tiny_cfg):
     c = _all(roots[0])
     assert c.keys() == a.keys() and all(np.array_equal(a[k], c[k]) for k in a)
 
-    # Nothing left to do; other weights make every file stale.
+    # Nothing left to do; a rewritten trajectory gets new features; other weights make every
+    # file stale.
     assert extract_features(tiny_cfg, roots[0], progress=False, encoder=enc, frame_source=synthetic_source)["files_written"] == 0
+    traj = ref.load()
+    traj["task_id"] += "_regenerated"
+    ref.path.write_text(json.dumps(traj))
+    assert extract_features(tiny_cfg, roots[0], progress=False, encoder=enc, frame_source=synthetic_source)["files_written"] == 3
     other = random_encoder(32, width=4, seed=1, batch_size=8)
     assert extract_features(tiny_cfg, roots[0], progress=False, encoder=other, frame_source=synthetic_source)["files_written"] == 11
 
