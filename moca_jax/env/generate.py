@@ -84,7 +84,7 @@ def _valid_existing(path: Path, frame_size: int) -> bool:
     except (OSError, ValueError, KeyError, TypeError):
         return False
     sim = traj.get("sim", {})
-    return sim.get("simulator") == trajlib.simulator_fingerprint() and sim.get("frame_size") == frame_size
+    return sim.get("simulator") == trajlib.SIMULATOR_VERSION and sim.get("frame_size") == frame_size
 
 
 _WORKER_ENV = None  # one Env per process, reused across its jobs

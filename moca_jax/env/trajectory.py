@@ -14,26 +14,11 @@ import numpy as np
 from moca_jax import alfred_spec as spec
 
 GENERATOR_VERSION = 1
-# The modules a generated trajectory depends on (scenes, rules, rendering = masks, expert,
-# language); their source hash is stored in `sim.simulator`, and a dataset made by other code is
-# regenerated rather than trusted (it might no longer replay).
-_SIM_MODULES = ("objects", "scene", "world", "render", "tasks", "env", "sampler", "expert",
-                "language", "trajectory")
-_FINGERPRINT: str | None = None
-
-
-def simulator_fingerprint() -> str:
-    """12 hex digits of the sha256 over the simulator's source files."""
-    global _FINGERPRINT
-    if _FINGERPRINT is None:
-        from pathlib import Path
-
-        h = hashlib.sha256()
-        here = Path(__file__).resolve().parent
-        for name in _SIM_MODULES:
-            h.update((here / f"{name}.py").read_bytes())
-        _FINGERPRINT = h.hexdigest()[:12]
-    return _FINGERPRINT
+# The version of what the simulator generates and renders, stored in every trajectory's
+# `sim.simulator`: a dataset made by another version is regenerated rather than trusted (it might
+# no longer replay). Bump it with any change to scenes, rules, rendering, the expert or the
+# language; tests/env/test_simulator_version.py holds a digest of the output and fails until you do.
+SIMULATOR_VERSION = "2026.12.12"
 
 
 class TrajectoryError(ValueError):
@@ -165,7 +150,7 @@ def build_traj(*, task_id: str, task_type: str, pddl_params: dict, scene: dict,
         "pddl_params": dict(pddl_params),
         "plan": {"high_pddl": high_pddl, "low_actions": low_actions},
         "scene": scene,
-        "sim": {"generator_version": GENERATOR_VERSION, "simulator": simulator_fingerprint(), **sim},
+        "sim": {"generator_version": GENERATOR_VERSION, "simulator": SIMULATOR_VERSION, **sim},
         "task_id": task_id,
         "task_type": task_type,
         "turk_annotations": {"anns": anns},
@@ -261,4 +246,4 @@ def check_traj(traj: dict, where: str = "traj_data") -> None:
 __all__ = ["TrajectoryError", "rle_encode", "rle_decode", "mask_args", "nav_low_action",
            "interact_low_action", "interaction_object_id", "high_pddl_entry", "end_entry",
            "location_string", "task_dir_name", "trial_id", "build_traj", "check_traj",
-           "GENERATOR_VERSION", "simulator_fingerprint"]
+           "GENERATOR_VERSION", "SIMULATOR_VERSION"]
