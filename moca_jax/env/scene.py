@@ -563,7 +563,7 @@ class _Builder:
     # -- rooms --------------------------------------------------------------------------------
     def build_kitchen(self):
         rng = self.rng
-        fridge = self.wall_unit("Fridge")
+        self.wall_unit("Fridge")
         pieces = ["counter", "sink", "counter", "stove", "drawers"]
         rng.shuffle(pieces)
         if rng.random() < 0.5:

@@ -1,6 +1,6 @@
 """Tasks, goal conditions (ALFRED's `goal_conditions_met`) and subgoal criteria (ALFRED's rewards).
 
-The goal-condition counts follow ALFRED's `env/tasks.py` (facts §6) line by line: objects are
+The goal-condition counts follow ALFRED's `env/tasks.py` line by line: objects are
 found by **substring** of their objectId (`get_objects_with_name_and_prop`), so a target
 'Pen' also matches Pencils and 'Pot' matches Potatoes, exactly as ALFRED counts; a sliced
 target becomes '<Class>Sliced'. Where ALFRED's code would crash (np.max over an empty list in
@@ -142,7 +142,7 @@ def goal_satisfied(world: World, task: Task) -> bool:
 
 
 # ---------------------------------------------------------------------------------------------
-# subgoals (ALFRED's dense-reward criteria, env/reward.py; facts 3.7)
+# subgoals (ALFRED's dense-reward criteria, env/reward.py)
 
 MIN_REACH_DISTANCE = 5  # MOCA's models/config/rewards.json (ALFRED HEAD: 3)
 

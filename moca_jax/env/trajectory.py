@@ -1,4 +1,4 @@
-"""ALFRED's `traj_data.json` schema, written by the simulator (facts file section 4.3).
+"""ALFRED's `traj_data.json` schema, written by the simulator.
 
 The pieces here are pure functions of plain data: RLE masks, `low_actions` / `high_pddl`
 entries with THOR's API names and objectIds, the whole trajectory dict, ALFRED's folder names,

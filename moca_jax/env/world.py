@@ -3,7 +3,7 @@
 A `World` is the mutable state of one episode over a `Scene`: the agent pose, every object's
 place and flags, the held object, and the three sets ALFRED's env wrapper keeps (heated,
 cooled, cleaned). Actions act on an objectId (`apply`); `target_from_mask` turns an
-interaction mask into that objectId exactly as ALFRED's `va_interact` does (facts 3.4).
+interaction mask into that objectId exactly as ALFRED's `va_interact` does.
 Visibility needs a rendered frame, so the Env tells the world which ids the last frame showed
 (`set_frame`); the world itself never renders.
 """
@@ -42,7 +42,7 @@ class World:
 
     Options:
       reach: the interaction / visibility distance (m, horizontal, to the object's footprint).
-      alfred_state_reset: replicate ALFRED's operator-precedence quirk (facts §6): a hook on an
+      alfred_state_reset: replicate ALFRED's operator-precedence quirk: a hook on an
         *empty* Microwave/Fridge/SinkBasin resets the whole heated/cooled/cleaned set to empty.
         Default False: the sets only grow, which is what the evaluator's authors meant.
     """
