@@ -32,7 +32,8 @@ from moca_jax import alfred_spec as spec
 from moca_jax.env import objects as cat
 from moca_jax.env import scene as scenelib
 from moca_jax.env import trajectory as trajlib
-from moca_jax.env.language import StepInfo, TaskInfo, annotate
+from moca_jax.env.language import StepInfo, annotate
+from moca_jax.env.tasks import Task
 
 N_ANNOTATIONS = 3
 # Candidate poses the expert renders to check visibility before it gives up on a target.
@@ -638,7 +639,7 @@ def expert_trajectory(split_or_task, index: int | None = None, seed: int | None 
         except ExpertFailure as e:
             errors.append(f"attempt {task.attempt}: {e}")
             continue
-        info = TaskInfo.from_pddl(task.task_type, task.pddl_params)
+        info = Task.from_pddl(task.task_type, task.pddl_params)
         anns = annotate(info, res.steps, n=N_ANNOTATIONS, seed=hash_seed(split, index, seed))
         sim = {"task_dir": task.task_dir, "split": split, "index": index, "seed": seed,
                "attempt": task.attempt, "room_kind": task.scene.room_kind,

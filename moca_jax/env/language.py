@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from moca_jax.env.tasks import Task
+
 # ----------------------------------------------------------------------------------------------
 # object names people use
 
@@ -200,22 +202,6 @@ class StepInfo:
 
 
 @dataclass
-class TaskInfo:
-    task_type: str
-    object_target: str
-    parent_target: str = ""
-    mrecep_target: str = ""
-    toggle_target: str = ""
-    object_sliced: bool = False
-
-    @classmethod
-    def from_pddl(cls, task_type: str, pddl_params: dict) -> "TaskInfo":
-        return cls(task_type, pddl_params["object_target"], pddl_params.get("parent_target", ""),
-                   pddl_params.get("mrecep_target", ""), pddl_params.get("toggle_target", ""),
-                   bool(pddl_params.get("object_sliced", False)))
-
-
-@dataclass
 class _Annotator:
     """One simulated annotator's habits."""
 
@@ -327,7 +313,7 @@ def describe_path(ann: _Annotator, nav, dest_cls: str) -> str:
 # step instructions
 
 
-def _step_text(ann: _Annotator, step: StepInfo, task: TaskInfo) -> str:
+def _step_text(ann: _Annotator, step: StepInfo, task: Task) -> str:
     a = step.action
     obj = ann.name(step.target) if step.target else ""
     if a == "GotoLocation":
@@ -400,7 +386,7 @@ def _step_text(ann: _Annotator, step: StepInfo, task: TaskInfo) -> str:
 # goal sentences
 
 
-def _goal_text(ann: _Annotator, task: TaskInfo) -> str:
+def _goal_text(ann: _Annotator, task: Task) -> str:
     cls = task.object_target + ("Sliced" if task.object_sliced else "")
     obj = ann.name(cls)
     par = ann.name(task.parent_target) if task.parent_target else ""
@@ -454,7 +440,7 @@ def _sentence(text: str) -> str:
     return text[0].upper() + text[1:] + ("" if text.endswith(".") else ".")
 
 
-def annotate(task: TaskInfo, steps: list[StepInfo], *, n: int = 3, seed: int = 0) -> list[dict]:
+def annotate(task: Task, steps: list[StepInfo], *, n: int = 3, seed: int = 0) -> list[dict]:
     """`n` annotations (ALFRED's `turk_annotations.anns` entries) for one expert trajectory.
 
     `steps` are the subgoals in high_idx order, the final NoOp excluded, so
@@ -482,5 +468,5 @@ def tokenize(text: str) -> list[str]:
     return re.findall(r"[a-z0-9]+|[^\sa-z0-9]", text.lower())
 
 
-__all__ = ["NAMES", "StepInfo", "TaskInfo", "annotate", "describe_path", "path_segments",
+__all__ = ["NAMES", "StepInfo", "annotate", "describe_path", "path_segments",
            "names_for", "camel_words", "tokenize"]

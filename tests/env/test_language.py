@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import re
 
-from moca_jax.env.language import (StepInfo, TaskInfo, annotate, describe_path, names_for,
+from moca_jax.env.language import (StepInfo, annotate, describe_path, names_for,
                                    path_segments, tokenize)
 from moca_jax.env import language
+from moca_jax.env.tasks import Task
 
 L, R, F, D, U = "RotateLeft_90", "RotateRight_90", "MoveAhead_25", "LookDown_15", "LookUp_15"
 
@@ -20,7 +21,7 @@ def _steps(nav0=(L, F, F, R, F), nav1=(R, R, F, F, F, F, F, F)):
             StepInfo("PutObject", "Apple", recep="DiningTable")]
 
 
-TASK = TaskInfo("pick_cool_then_place_in_recep", "Apple", "DiningTable")
+TASK = Task("pick_cool_then_place_in_recep", "Apple", "DiningTable")
 
 
 def test_three_annotations_one_sentence_per_subgoal():
@@ -88,7 +89,7 @@ def test_every_task_type_has_a_goal_sentence():
     from moca_jax import alfred_spec
 
     for tt in alfred_spec.TASK_TYPES:
-        task = TaskInfo(tt, "Apple", "" if tt.startswith("look") else "CounterTop",
+        task = Task(tt, "Apple", "" if tt.startswith("look") else "CounterTop",
                         "Bowl" if "movable" in tt else "", "DeskLamp" if tt.startswith("look") else "",
                         object_sliced=not tt.startswith("look"))
         for ann in annotate(task, _steps(), n=3, seed=0):
