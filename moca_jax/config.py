@@ -177,14 +177,28 @@ class PerceptionConfig:
     # --- instance segmenter (the mask generator for OCL; MOCA: a 119-class Mask R-CNN) ---
     # Segmenter weights (.npz); empty = the simulator-trained default (made if missing).
     segmenter_weights: str = ""
-    # Input and output resolution of the per-pixel class + boundary network.
+    # Input and output resolution of the per-pixel class + boundary U-Net (a multiple of
+    # 2 ** (levels - 1)), its base width and number of resolution levels.
     segmenter_size: int = 128
     segmenter_width: int = 16
+    segmenter_levels: int = 5
     segmenter_steps: int = 2000
     segmenter_batch_size: int = 16
+    # Peak learning rate (AdamW, 5 % linear warm-up, cosine decay).
     segmenter_lr: float = 2e-3
+    # Training frames drawn from the training split (every `frame_stride`-th frame).
+    segmenter_max_frames: int = 4000
     # Loss weight of object pixels relative to background (walls/floor dominate the frames).
     segmenter_fg_weight: float = 3.0
+    # Class balancing of the object pixels: weight * (median class frequency / frequency) ** this
+    # (clipped to 1/4..4), so small interactable objects count; 0 = the plain foreground weight.
+    segmenter_class_balance: float = 0.5
+    # Weight of the positive pixels of the instance-boundary target (pixels where two object
+    # instances touch are rare, and they are what splits touching objects of one class).
+    segmenter_boundary_weight: float = 5.0
+    # Training augmentation: zoom crops, flips, colour jitter, random background textures
+    # (unseen scenes have unseen palettes and floor/wall patterns); false = the frames as rendered.
+    segmenter_augment: bool = True
     # Connected components smaller than this many pixels (at frame size) are dropped.
     segmenter_min_pixels: int = 16
     # Detections below this score are dropped (MOCA's Mask R-CNN: box_score_thresh 0.05).
@@ -200,6 +214,9 @@ class EvalConfig:
     precomputed_dir: str = ""
     # Instance association (MOCA's rule) on/off.
     ia: bool = True
+    # Order among detections of equal score (moca_jax.agent.ocl): 'first' = the generator's
+    # order (MOCA's argmax), 'area' = the largest mask (oracle instances all score 1.0).
+    tie_break: str = "first"
     # Obstruction evasion: 'code' (pixel-identical frame after MoveAhead), 'paper'
     # (feature distance < oe_epsilon), or 'off'.
     oe: str = "code"
@@ -375,6 +392,7 @@ _CHOICES = {
     "perception.feature_dtype": ("float16", "float32"),
     "eval.mask_generator": ("learned", "oracle", "precomputed"),
     "eval.oe": ("code", "paper", "off"),
+    "eval.tie_break": ("first", "area"),
     "eval.oe_feed": ("predicted", "executed"),
     "eval.subgoal_oe_feed": ("predicted", "executed"),
 }

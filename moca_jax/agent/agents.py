@@ -262,7 +262,8 @@ class ModelAgent:
         if self.ocl:
             pred_class = int(np.argmax(np.asarray(out.class_logits[i])))
             detections = self.mask_generator(obs)
-            chosen, self.ia[i] = select_instance(detections, pred_class, self.ia[i], ia=self.cfg.ia)
+            chosen, self.ia[i] = select_instance(detections, pred_class, self.ia[i], ia=self.cfg.ia,
+                                                       tie_break=self.cfg.tie_break)
             decision.pred_class = pred_class
             if chosen is None:
                 decision.no_instance = True

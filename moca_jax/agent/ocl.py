@@ -9,7 +9,18 @@ class; instance association picks one:
 
 The state starts at prev_class = 0, prev_center = (0, 0) and is updated only on interaction
 steps that had a detection of the class. With `ia=False` the highest-scoring instance is always
-taken. A class with no instance gives no mask: the caller counts a failed interaction and sends
+taken.
+
+Ties in score (`eval.tie_break`): MOCA's argmax takes the detector's first. A Mask R-CNN's
+float scores practically never tie, but the oracle's ground-truth instances all score 1.0, so
+there the 'first' is the instance-id order, an arbitrary pick: two countertops in view, and the
+far one (out of reach) is as likely as the near one. `'first'` (the default) is MOCA's argmax
+order; `'area'` takes the largest mask among the tied ones, a detector-like preference for the
+nearest, most visible instance. Measured on the quick data with oracle instances: the expert's
+own actions with OCL (gold class) + IA complete 74 % of the training tasks with 'first' and
+85 % with 'area'.
+
+A class with no instance gives no mask: the caller counts a failed interaction and sends
 an empty mask, which the env fails ("Bad interact mask"), as MOCA's zeros(300, 300) does.
 
 This is the project's one place that turns detections into the mask sent to the env; the other
@@ -49,19 +60,29 @@ def mask_center(mask: np.ndarray) -> np.ndarray:
     return np.array([rows.mean(), cols.mean()], np.float64)
 
 
+TIE_BREAKS = ("area", "first")
+
+
 def select_instance(detections: Sequence[DetectionLike], pred_class: int, state: IAState,
-                    ia: bool = True) -> tuple[DetectionLike | None, IAState]:
+                    ia: bool = True, tie_break: str = "first") -> tuple[DetectionLike | None, IAState]:
     """The detection to interact with for `pred_class`, and the updated IA state.
 
-    Returns (None, state unchanged) when no detection has that class.
+    Returns (None, state unchanged) when no detection has that class. `tie_break` orders
+    candidates of equal score: 'area' (largest mask first) or 'first' (the generator's order).
     """
+    if tie_break not in TIE_BREAKS:
+        raise ValueError(f"eval.tie_break is {tie_break!r}; expected one of {', '.join(TIE_BREAKS)}")
     candidates = [d for d in detections if int(d.class_id) == int(pred_class)]
     if not candidates:
         return None, state
     if not ia or state.prev_class != pred_class:
-        # highest confidence first; a stable sort keeps the generator's order among ties
-        order = sorted(range(len(candidates)), key=lambda i: -float(candidates[i].score))
-        chosen = candidates[order[0]]
+        # highest confidence first; a stable sort keeps the generator's order among full ties
+        if tie_break == "area":
+            area = [int(np.count_nonzero(d.mask)) for d in candidates]
+            key = lambda i: (-float(candidates[i].score), -area[i])
+        else:
+            key = lambda i: -float(candidates[i].score)
+        chosen = candidates[min(range(len(candidates)), key=key)]
         center = mask_center(chosen.mask)
     else:
         centers = [mask_center(d.mask) for d in candidates]

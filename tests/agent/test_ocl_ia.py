@@ -3,6 +3,7 @@
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 
 from moca_jax.agent.ocl import IAState, mask_center, predicted_mask, select_instance
 
@@ -76,3 +77,22 @@ def test_predicted_mask_thresholds_sigmoid_at_frame_size():
     assert m[0, 0] and m[7, 7] and not m[0, 7] and not m[7, 0]
     assert not predicted_mask(logits, (2, 2), threshold=0.999).any()
     assert predicted_mask(logits, (2, 2), threshold=0.5).sum() == 2
+
+
+def test_tie_break_area_takes_the_largest_of_equal_scores_first_keeps_generator_order():
+    small = Det(5, box(0, 2, 0, 2), 1.0)   # the oracle's instances all score 1.0
+    large = Det(5, box(8, 18, 8, 18), 1.0)
+    other = Det(7, box(0, 20, 0, 20), 1.0)  # another class never counts
+    chosen, state = select_instance([small, large, other], 5, IAState(), tie_break="area")
+    assert chosen is large
+    np.testing.assert_allclose(state.prev_center, [12.5, 12.5])
+    chosen, _ = select_instance([small, large, other], 5, IAState(), tie_break="first")
+    assert chosen is small
+    # a higher score still wins over a larger mask
+    best = Det(5, box(0, 1, 0, 1), 1.5)
+    assert select_instance([large, best], 5, IAState(), tie_break="area")[0] is best
+    # the same class again: IA's nearest centre, whatever the areas
+    near = Det(5, box(11, 13, 11, 13), 1.0)
+    assert select_instance([small, near], 5, state, tie_break="area")[0] is near
+    with pytest.raises(ValueError, match="eval.tie_break"):
+        select_instance([small], 5, IAState(), tie_break="biggest")
