@@ -21,6 +21,7 @@ class LanguageEncoder(nn.Module):
     dhid: int
     torch_init: bool = True
     mask_padding: bool = False
+    deferred: bool = False  # defer W_hh's gradient to after the scan (moca_jax.models.deferred)
 
     @nn.compact
     def __call__(self, emb_BLE, lengths_B):
@@ -30,8 +31,9 @@ class LanguageEncoder(nn.Module):
         for name, reverse in (("fwd", False), ("bwd", True)):
             # All tokens' input projections in one matmul; only h @ W_hh runs inside the scan.
             z = InputProjection(self.dhid, self.torch_init, name=f"{name}_in")(emb_BLE)
-            rnn = nn.RNN(RecurrentCell(self.dhid, self.torch_init, name=f"{name}_hh"), reverse=reverse,
-                         keep_order=True, name=name)
+            cell = RecurrentCell(self.dhid, self.torch_init, self.deferred, name=f"{name}_hh")
+            rnn = nn.RNN(cell, reverse=reverse, keep_order=True, name=name,
+                         variable_axes={"taps": 0, "tap_inputs": 0})
             outs.append(rnn(z, seq_lengths=lengths_B))
         enc = jnp.concatenate(outs, axis=-1) * valid_BL[..., None]
         pooled = SelfAttnPool(self.torch_init, name="pool")(

@@ -47,7 +47,46 @@ def deferred_matmul(module: nn.Module, x: jax.Array, kernel: jax.Array, deferred
     if not deferred:
         return x @ kernel
     module.sow("tap_inputs", name + "_tap", x)
-    return module.perturb(name + "_tap", x @ jax.lax.stop_gradient(kernel), collection="taps")
+    y = _matmul_transposed_vjp(x, jax.lax.stop_gradient(kernel))
+    return module.perturb(name + "_tap", y, collection="taps")
+
+
+@jax.custom_vjp
+def _matmul_transposed_vjp(x: jax.Array, kernel: jax.Array) -> jax.Array:
+    """x @ kernel whose backward reads a row-major copy of kernel.T, for the input gradient only.
+
+    Autodiff's dx = dy @ kernel.T reads the kernel against its layout, ~1.4x slower on a CPU
+    at the decoder's shapes. Inside a scan the copy depends only on the (broadcast) kernel, so
+    JAX hoists it out of the loop as a loop-invariant residual: one transpose per train step.
+    The kernel gets no gradient here (deferred_matmul computes it after the scan).
+    """
+    return x @ kernel
+
+
+def _matmul_transposed_fwd(x, kernel):
+    return x @ kernel, kernel.T
+
+
+def _matmul_transposed_bwd(kernel_t, dy):
+    return dy @ kernel_t, None
+
+
+_matmul_transposed_vjp.defvjp(_matmul_transposed_fwd, _matmul_transposed_bwd)
+
+
+def dropout_multipliers(key: jax.Array, rate: float, shape: tuple[int, ...]) -> jax.Array:
+    """Inverted-dropout multipliers, 0 or 1/(1 - rate), for a whole tensor in ONE draw.
+
+    The distribution of `nn.Dropout` (keep iff 32 random bits < (1 - rate) * 2**32), but the bits
+    come from XLA's RngBitGenerator (Threefry, seeded from `key`), which a CPU runs several times
+    faster than jax.random's own: the decoder's masks for all T steps are drawn here once
+    instead of four small RNG calls per step.
+    """
+    seed = jax.random.key_data(jax.random.split(key, 2)).reshape(-1)[:4]
+    _, bits = jax.lax.rng_bit_generator(seed, shape, dtype=jnp.uint32,
+                                        algorithm=jax.lax.RandomAlgorithm.RNG_THREE_FRY)
+    threshold = jnp.uint32(min(round((1.0 - rate) * 2.0 ** 32), 2 ** 32 - 1))
+    return jnp.where(bits < threshold, jnp.float32(1.0 / (1.0 - rate)), jnp.float32(0.0))
 
 
 class Linear(nn.Module):
@@ -150,6 +189,7 @@ class RecurrentCell(nn.RNNCellBase):
 
     hidden: int
     torch_init: bool = True
+    deferred: bool = False  # see deferred_matmul
 
     @nn.compact
     def __call__(self, carry, z_x):
@@ -159,7 +199,8 @@ class RecurrentCell(nn.RNNCellBase):
         else:
             k_init = nn.initializers.orthogonal()
         w_hh = self.param("recurrent_kernel", k_init, (self.hidden, 4 * self.hidden))
-        h, c = lstm_gates(z_x + h @ w_hh, c)
+        z_h = deferred_matmul(self, h, w_hh, self.deferred, name="recurrent_kernel")
+        h, c = lstm_gates(z_x + z_h, c)
         return (h, c), h
 
     @nn.nowrap

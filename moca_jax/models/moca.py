@@ -1,7 +1,8 @@
 """MOCA: two-stream (IPM + APM) language-guided policy, one Flax module for training and acting.
 
 Training: `model.apply(variables, batch)` encodes the language once and scans the decoder cell
-over the T steps of the batch (`nn.scan`, params broadcast, a fresh dropout key per step).
+over the T steps of the batch (`nn.scan`, params broadcast). The h/c dropout masks of all T steps
+are drawn before the scan in one call (a fresh mask per step, as before, but one RNG call).
 Acting: `encode` once per episode, then `decode_step` per frame with an explicit carry; the same
 cell, the same parameters.
 
@@ -30,7 +31,8 @@ from moca_jax.models.alfred_modules import MaskDecoder, VisualEncoder
 from moca_jax.models.attention import attend
 from moca_jax.models.dynamic_filters import DynamicFilters
 from moca_jax.models.encoders import LanguageEncoder
-from moca_jax.models.layers import FusedLSTMCell, Linear, embed, torch_uniform
+from moca_jax.models.layers import (FusedLSTMCell, Linear, dropout_multipliers, embed,
+                                    torch_uniform)
 
 LANG_KEYS = {"goal": ("goal", "goal_len"), "instr": ("instr", "instr_len"),
              "goal_instr": ("goal_instr", "goal_instr_len")}
@@ -97,9 +99,11 @@ class DecoderCell(nn.Module):
         e = self.action_emb(jnp.maximum(prev_action_B, 0))
         return jnp.where((prev_action_B < 0)[:, None], self.go[None, :], e)
 
-    def __call__(self, state, e_BE, visual, lang):
+    def __call__(self, state, e_BE, visual, lang, state_keep=None):
         """state: {stream: (h, c)}; visual: dropped frames (B, h, w, C) with DF, else the encoded
-        (B, dframe); lang: {stream: (enc, keys, mask_or_None)}. Returns (state, outputs)."""
+        (B, dframe); lang: {stream: (enc, keys, mask_or_None)}; state_keep: this step's dropout
+        multipliers of every stream's h and c, (B, S, 2, H), drawn ahead by `MOCA.__call__`
+        (None: nn.Dropout draws them here). Returns (state, outputs)."""
         det = not self.train
         S = len(self.streams)
         # The shared modules see both streams stacked along the batch: one matmul, not two.
@@ -119,8 +123,12 @@ class DecoderCell(nn.Module):
             x = self.input_drop(jnp.concatenate([v[s], wl[s], e_BE], axis=-1), deterministic=det)
             h, c = self.lstm[s](state[s], x)
             # Dropout on both h and c after every step; the dropped state is what is carried.
-            h = self.hstate_drop(h, deterministic=det)
-            c = self.hstate_drop(c, deterministic=det)
+            if state_keep is not None:
+                i = self.streams.index(s)
+                h, c = h * state_keep[:, i, 0], c * state_keep[:, i, 1]
+            else:
+                h = self.hstate_drop(h, deterministic=det)
+                c = self.hstate_drop(c, deterministic=det)
             new_state[s] = (h, c)
             outs[s] = (h, jnp.concatenate([h, x], axis=-1))
         policy = "apm" if self.cfg.fpp else "joint"
@@ -137,8 +145,8 @@ class DecoderCell(nn.Module):
 
 def _scan_body(cell: DecoderCell, carry, xs, lang, teacher_forcing: bool):
     state, e = carry
-    visual_t, gold_t = xs
-    state, out = cell(state, e, visual_t, lang)
+    visual_t, gold_t, keep_t = xs
+    state, out = cell(state, e, visual_t, lang, keep_t)
     if teacher_forcing:
         nxt = gold_t
     else:  # MOCA's default: feed back the model's own greedy choice (no gradient through it)
@@ -159,12 +167,12 @@ class MOCA(nn.Module):
         ti = c.torch_init
         self.streams = stream_names(c)
         self.emb_word = embed(self.vocab_size, c.demb, ti, name="emb_word")
-        self.encoders = {s: LanguageEncoder(c.dhid, ti, c.mask_padding, name=f"enc_{s}")
+        self.encoders = {s: LanguageEncoder(c.dhid, ti, c.mask_padding, self.deferred_grads,
+                                            name=f"enc_{s}")
                          for s in self.streams}
         self.attn_key = Linear(c.attn_dim, ti, name="attn_key")  # shared by the streams
         self.cell = DecoderCell(c, self.train, self.deferred_grads, name="decoder")
         self.lang_drop = nn.Dropout(c.lang_dropout)
-        self.vis_drop = nn.Dropout(c.vis_dropout)
         if not c.df:
             self.vis_encoder = VisualEncoder(c.n_df, ti, name="vis_encoder")
         self.subgoal_head = Linear(1, ti, name="subgoal")
@@ -202,7 +210,9 @@ class MOCA(nn.Module):
         frames = jnp.asarray(frames, jnp.float32)
         if not self.cfg.use_vision:
             frames = jnp.zeros_like(frames)
-        frames = self.vis_drop(frames, deterministic=not self.train)
+        if self.train and self.cfg.vis_dropout > 0:
+            frames = frames * dropout_multipliers(self.make_rng("dropout"), self.cfg.vis_dropout,
+                                                  frames.shape)
         if self.cfg.df:
             return frames
         return self.vis_encoder(frames)
@@ -233,11 +243,16 @@ class MOCA(nn.Module):
         gold = (jnp.asarray(batch["actions"], jnp.int32) if teacher
                 else jnp.zeros((B, T), jnp.int32))
         e0 = self.cell.embed_prev(jnp.full((B,), -1, jnp.int32))
+        # Every step's h/c dropout multipliers in one draw (not four RNG calls per step).
+        keep = None
+        if self.train and self.cfg.hstate_dropout > 0:
+            keep = dropout_multipliers(self.make_rng("dropout"), self.cfg.hstate_dropout,
+                                       (B, T, len(self.streams), 2, 2 * self.cfg.dhid))
         scan = nn.scan(functools.partial(_scan_body, teacher_forcing=teacher), variable_broadcast="params",
                        variable_axes={"taps": 0, "tap_inputs": 0},
                        split_rngs={"params": False, "dropout": True},
                        in_axes=(1, nn.broadcast), out_axes=1)
-        _, out = scan(self.cell, (enc["carry"], e0), (visual, gold), enc["lang"])
+        _, out = scan(self.cell, (enc["carry"], e0), (visual, gold, keep), enc["lang"])
         return self._heads(out)
 
     # ------------------------------------------------------------------ acting, one step

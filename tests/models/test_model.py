@@ -230,3 +230,17 @@ def test_go_vector_and_prev_action_embedding(faithful):
     _, a = faithful.decode_step(params, enc, enc["carry"], frame, jnp.full((B,), -1, jnp.int32))
     _, b = faithful.decode_step(params, enc, enc["carry"], frame, jnp.full((B,), 4, jnp.int32))
     assert not np.allclose(a["action_logits"], b["action_logits"])
+
+
+def test_dropout_multipliers_match_dropout_statistics():
+    from moca_jax.models.layers import dropout_multipliers
+
+    m = np.asarray(dropout_multipliers(jax.random.key(3), 0.3, (400, 500)))
+    np.testing.assert_allclose(np.unique(m), [0.0, 1 / 0.7], rtol=1e-6)
+    assert abs((m > 0).mean() - 0.7) < 0.005  # 200k draws: 5 sigma ~ 0.005
+    assert abs(m.mean() - 1.0) < 0.01  # inverted dropout keeps the expectation
+    again = np.asarray(dropout_multipliers(jax.random.key(3), 0.3, (400, 500)))
+    other = np.asarray(dropout_multipliers(jax.random.key(4), 0.3, (400, 500)))
+    np.testing.assert_array_equal(m, again)
+    # Independent keys: agreement 0.7^2 + 0.3^2 = 0.58, not 1.
+    assert abs(((m > 0) == (other > 0)).mean() - 0.58) < 0.01

@@ -114,13 +114,13 @@ def test_train_step_is_deterministic_and_advances(run):
 # then rerun this test, check that the change explains the difference, and paste the new
 # values (print them with `pytest tests/training/test_step.py -k regression -s`).
 REFERENCE = {
-    "loss": 7.307694435119629,
-    "loss_action": 2.446742534637451,
-    "loss_class": 4.803852081298828,
-    "loss_subgoal": 0.21301938593387604,
-    "loss_progress": 0.07247862219810486,
-    "grad_norm": 3.8788414001464844,
-    "param_abs_sum_after": 8951.3330078125,
+    "loss": 7.195039749145508,
+    "loss_action": 2.3448452949523926,
+    "loss_class": 4.793265342712402,
+    "loss_subgoal": 0.21077421307563782,
+    "loss_progress": 0.07387111335992813,
+    "grad_norm": 3.623196840286255,
+    "param_abs_sum_after": 8951.734375,
 }
 
 
