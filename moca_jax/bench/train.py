@@ -4,8 +4,10 @@ Shapes: T = 51 steps (ALFRED's mean trajectory length incl. stop), 10 goal token
 tokens, 7x7x512 frames, a 2,360-word vocabulary (overridable). Also the agent's decoder-step
 latency (one frame, B = 1, jitted `decode_step`).
 
-Memory: the process's peak resident set (resource.getrusage ru_maxrss), read after each config's
-measurements; it is a high-water mark of the whole process, so it only grows from row to row.
+Memory: XLA's buffers for one step (`xla_buffers_MB`: arguments + temporaries, from the compiled
+step's memory analysis) and the process's peak resident set (resource.getrusage ru_maxrss), read
+after each config's measurements; the latter is a high-water mark of the whole process (runtime and
+compiler included), so it only grows from row to row.
 Reference (MOCA's PyTorch code, same 2-core CPU, 2 threads): 1,680 ms/step at batch 4,
 2,562 ms at batch 16, peak 1.16 GB, 3.0 ms per decoder step.
 """
@@ -87,6 +89,11 @@ def _bench_config(path: str, batch: int, args) -> dict:
     t0 = time.perf_counter()
     compiled = step.lower(state, b, rng).compile()
     compile_s = time.perf_counter() - t0
+    # XLA's own buffers for one step: arguments (state + batch; the donated state is reused for
+    # the output) plus temporaries. Unlike the process's RSS this excludes the runtime/compiler.
+    mem = compiled.memory_analysis()
+    xla_mb = ((mem.argument_size_in_bytes + mem.temp_size_in_bytes) / 2 ** 20
+              if mem is not None else float("nan"))
 
     holder = [state]
 
@@ -99,7 +106,7 @@ def _bench_config(path: str, batch: int, args) -> dict:
     row = {"config": Path(path).stem, "batch": batch, "T": args.train_steps,
            "grads": "plain" if args.train_plain_grads else "deferred",
            "params_M": count_params(params) / 1e6, "step_ms": ms, "step_cpu_ms": cpu_ms,
-           "compile_s": compile_s}
+           "compile_s": compile_s, "xla_buffers_MB": xla_mb}
     if batch in PYTORCH_MS and Path(path).stem == "paper":
         row["speedup_vs_torch"] = PYTORCH_MS[batch] / ms
     if not args.train_no_decode:
