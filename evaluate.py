@@ -2,6 +2,7 @@
 
     python evaluate.py --run runs/quick --split valid_seen --split valid_unseen [--workers N]
     python evaluate.py --agent expert --data data/sim_quick --split valid_seen     # 100 %
+    python evaluate.py --agent expert_ocl --config configs/quick.py --split valid_seen  # OCL's ceiling
     python evaluate.py --agent random --data data/sim_quick --split valid_seen
 
 Results go to <run>/eval/ (or --out): one JSON line per episode as it finishes (so an
@@ -19,8 +20,10 @@ def parse_args(argv=None):
     p = argparse.ArgumentParser(
         prog="python evaluate.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", help="run folder written by train.py (needed for --agent model)")
-    p.add_argument("--agent", choices=("model", "expert", "random"), default="model",
+    p.add_argument("--agent", choices=("model", "expert", "expert_ocl", "random"), default="model",
                    help="the trained model (default), the expert's plan with ground-truth masks, "
+                        "the expert's plan with the masks OCL + IA pick for the gold class from "
+                        "eval.mask_generator (the ceiling localisation puts on a model), "
                         "or uniformly random actions")
     p.add_argument("--data", help="ALFRED-layout data root (default: the config's data.root)")
     p.add_argument("--split", action="append", default=None,

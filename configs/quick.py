@@ -2,9 +2,11 @@
 
 Departures from the paper, all for speed: smaller hidden sizes, 112x112 encoder input (a 4x4
 feature grid) pretrained briefly on the simulator's frames, 100 training trajectories with one
-colour-swap variant (600 samples per epoch: 3 annotations each), 4 epochs, and coarse length
-buckets (two time and two language buckets: few shapes, so few jit compiles, at the price of
-some padding), and oracle instance masks at evaluation (see below).
+colour-swap variant (600 samples per epoch: 3 annotations each), 12 epochs at lr 1e-3 with the
+step decay (x0.1) after 10 (MOCA: 1e-4, 50 epochs, decay every 10), coarse length buckets (two time and two language buckets: few
+shapes, so few jit compiles, at the price of some padding), and oracle instance masks at
+evaluation with the largest instance taken among equally scored ones (`eval.tie_break`, see
+below). Method, losses and MOCA's free-running decoder (no teacher forcing) are unchanged.
 """
 
 from moca_jax.config import Config
@@ -33,9 +35,9 @@ def get_config() -> Config:
     cfg.perception.segmenter_steps = 300
     cfg.perception.segmenter_batch_size = 8
     cfg.train.lr = 1e-3
-    cfg.train.epochs = 4
+    cfg.train.epochs = 12
     cfg.train.batch_size = 8
-    cfg.train.lr_decay_epochs = 3
+    cfg.train.lr_decay_epochs = 10
     cfg.train.log_every = 5
     cfg.eval.max_steps = 150
     # The instance segmenter trained at CPU sizes is far from a Mask R-CNN (unseen-scene mean IoU
@@ -44,4 +46,7 @@ def get_config() -> Config:
     # instances (OCL's class choice and instance association still decide which one);
     # `--set eval.mask_generator=learned` evaluates with the learned segmenter instead.
     cfg.eval.mask_generator = "oracle"
+    # The oracle's instances all score 1.0: among several of the predicted class take the
+    # largest (nearest) one instead of the instance-id order (see moca_jax.agent.ocl).
+    cfg.eval.tie_break = "area"
     return cfg

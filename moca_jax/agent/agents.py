@@ -19,6 +19,7 @@ from typing import Any, Callable, Protocol, Sequence
 import numpy as np
 
 from moca_jax.alfred_spec import (ACTION_TO_ID, ACTION_VOCAB, CLASSES, FRAME_SIZE, LOW_ACTIONS,
+                                  class_id, class_label_from_object_id,
                                   MAX_SUBGOALS, STOP, has_interaction)
 from moca_jax.agent import evasion
 from moca_jax.agent.ocl import IAState, empty_mask, predicted_mask, select_instance
@@ -122,6 +123,49 @@ class ExpertAgent:
             high = self.episodes[i].traj["plan"]["low_actions"][self.k[i]]["high_idx"]
             self.k[i] += 1
             out.append(Decision(action=action, mask=mask, predicted=action, subgoal_idx=high))
+        return out
+
+
+class OCLExpertAgent:
+    """The expert's low actions, but each interaction's mask is the one OCL + IA choose for the
+    gold class from `mask_generator`: a perfect policy behind MOCA's localisation. Its success
+    rate is the ceiling that mask generator and instance association put on a model agent."""
+
+    def __init__(self, mask_generator: Callable, *, ia: bool = True, tie_break: str = "first"):
+        self.mask_generator, self.ia_on, self.tie_break = mask_generator, ia, tie_break
+
+    def begin(self, episodes, observations):
+        self.episodes = list(episodes)
+        self.k = [0] * len(self.episodes)
+        self.ia = [IAState() for _ in self.episodes]
+
+    def act(self, observations, active, forced):
+        out: list[Decision | None] = []
+        for i, obs in enumerate(observations):
+            if not active[i]:
+                out.append(None)
+                continue
+            if forced[i] is not None:
+                out.append(Decision(action=forced[i][0], mask=forced[i][1]))
+                self.k[i] += 1
+                continue
+            plan = self.episodes[i].traj["plan"]["low_actions"]
+            if self.k[i] >= len(plan):
+                out.append(Decision(action=STOP, predicted=STOP))
+                continue
+            low = plan[self.k[i]]
+            self.k[i] += 1
+            action = low["discrete_action"]["action"]
+            decision = Decision(action=action, predicted=action, subgoal_idx=low["high_idx"])
+            if has_interaction(action):
+                api = low.get("api_action", {})
+                target = api.get("receptacleObjectId") if action == "PutObject" else api.get("objectId")
+                decision.pred_class = class_id(class_label_from_object_id(target))
+                chosen, self.ia[i] = select_instance(self.mask_generator(obs), decision.pred_class,
+                                                     self.ia[i], ia=self.ia_on, tie_break=self.tie_break)
+                decision.no_instance = chosen is None
+                decision.mask = empty_mask(_frame_hw(obs)) if chosen is None else np.asarray(chosen.mask) > 0
+            out.append(decision)
         return out
 
 

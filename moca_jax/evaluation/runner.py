@@ -1,6 +1,6 @@
 """The evaluation runner: parallel, resumable, one JSON line per finished episode.
 
-    evaluate(cfg, run_dir=..., agent="model"|"expert"|"random", data_root=..., splits=[...],
+    evaluate(cfg, run_dir=..., agent="model"|"expert"|"expert_ocl"|"random", data_root=..., splits=[...],
              out_dir=..., workers=N, subgoals=False) -> {split: {"all": metrics, task_type: ...}}
 
 Episodes are the split file's entries (one per annotation, `(task, repeat_idx)`), in file order.
@@ -29,7 +29,7 @@ from moca_jax.config import Config, ConfigError, apply_overrides, from_dict, to_
 from moca_jax.evaluation import metrics
 from moca_jax.evaluation.store import ResultsLog, write_json_atomic, task_key
 
-AGENTS = ("model", "expert", "random")
+AGENTS = ("model", "expert", "expert_ocl", "random")
 RESULTS_FILE = "results.json"
 META_FILE = "eval_meta.json"
 
@@ -155,6 +155,12 @@ def build_agent(kind: str, cfg: Config, *, run_dir: str | None = None, which: st
 
     if kind == "expert":
         return ExpertAgent()
+    if kind == "expert_ocl":  # the expert's actions behind OCL + IA (the masks' ceiling)
+        from moca_jax.agent.agents import OCLExpertAgent
+        from moca_jax.agent.policy import make_mask_generator
+
+        return OCLExpertAgent(make_mask_generator(cfg.eval, cfg), ia=cfg.eval.ia,
+                              tie_break=cfg.eval.tie_break)
     if kind == "random":
         return RandomAgent(seed=cfg.train.seed)
     if kind == "model":
