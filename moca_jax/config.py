@@ -182,8 +182,15 @@ class PerceptionConfig:
     segmenter_size: int = 128
     segmenter_width: int = 16
     segmenter_levels: int = 5
+    # Stride of the first convolution: the U-Net runs at segmenter_size / stem and its logits
+    # are upsampled to segmenter_size (1 = full resolution throughout, 4x the cost).
+    segmenter_stem: int = 2
     segmenter_steps: int = 2000
     segmenter_batch_size: int = 16
+    # Training window (px at segmenter_size scale; 0 = whole frames): the network is fully
+    # convolutional, so it learns from random windows (a quarter of the pixels at half the
+    # side: many more distinct samples per CPU second) and runs on whole frames.
+    segmenter_crop: int = 0
     # Peak learning rate (AdamW, 5 % linear warm-up, cosine decay).
     segmenter_lr: float = 2e-3
     # Training frames drawn from the training split (every `frame_stride`-th frame).
@@ -196,6 +203,12 @@ class PerceptionConfig:
     # Weight of the positive pixels of the instance-boundary target (pixels where two object
     # instances touch are rare, and they are what splits touching objects of one class).
     segmenter_boundary_weight: float = 5.0
+    # Focal-loss exponent on the class cross-entropy (0 = plain cross-entropy): pixels already
+    # classified right, most of the background, count less.
+    segmenter_focal_gamma: float = 0.0
+    # Offset added to the objectness logit at inference; 'auto' = calibrated after training
+    # on training-split frames (the offset with the best mean IoU there, no unseen data).
+    segmenter_background_bias: str = "auto"
     # Training augmentation: zoom crops, flips, colour jitter, random background textures
     # (unseen scenes have unseen palettes and floor/wall patterns); false = the frames as rendered.
     segmenter_augment: bool = True

@@ -14,7 +14,8 @@ EPILOG = """commands:
                   IoU and AP@0.5 on valid_unseen frames; resumable and cached
   features        extract encoder features for every trajectory (train: + DA variants);
                   resumable, cached per variant
-  eval-masks      mask quality (mean IoU, AP@0.5) of a generator on a split's frames
+  eval-masks      mask quality of a generator on a split's frames: mean IoU, AP@0.5, per
+                  class, and how often it finds the experts' interaction targets
   convert-weights torchvision ResNet-18 state dict (.npz / .pt) -> the project's encoder .npz
   convert-feat    ALFRED feat_conv.pt (N, 512, 7, 7) -> features .npy (N, 7, 7, 512)
 
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     _add_config(p)
     p.add_argument("--splits", nargs="+", default=None, help="splits (default: data.train_split + data.valid_splits)")
 
-    p = sub.add_parser("eval-masks", help="mean IoU / AP@0.5 of a mask generator on a split's frames")
+    p = sub.add_parser("eval-masks", help="mean IoU / AP@0.5 / interaction-target hits of a mask generator")
     _add_config(p)
     p.add_argument("--split", default="valid_unseen")
     p.add_argument("--generator", choices=("learned", "oracle", "precomputed"), default="learned")
@@ -136,7 +137,13 @@ def _run(args) -> int:
         from moca_jax.perception.pretrain import collect
         from moca_jax.perception.segmenter import evaluate_detections
 
-        frames = collect(cfg, args.split, args.frames or cfg.perception.eval_max_frames, progress=progress)
+        from moca_jax.perception.frames import interaction_frames
+        from moca_jax.perception.segmenter import evaluate_interactions
+
+        n = args.frames or cfg.perception.eval_max_frames
+        frames = collect(cfg, args.split, n, progress=progress)
+        its = interaction_frames(cfg.data.root, args.split, max_frames=n, frame_size=cfg.env.frame_size,
+                                 splits_file=cfg.data.splits_file, seed=cfg.data.sim_seed)
         if args.generator == "oracle":
             gen = masks.OracleMasks()
         elif args.generator == "precomputed":
@@ -144,7 +151,10 @@ def _run(args) -> int:
         else:
             gen = masks.load_learned_masks(cfg)
         dets = [[(d.class_id, d.mask, d.score) for d in gen(f)] for f in frames]
-        _print({"split": args.split, "generator": args.generator, **evaluate_detections(frames, dets)})
+        idets = [[(d.class_id, d.mask, d.score) for d in gen(it.frame)] for it in its]
+        _print({"split": args.split, "generator": args.generator,
+                **evaluate_detections(frames, dets, focus={it.class_id for it in its}),
+                "interactions": evaluate_interactions(its, idets)})
         return 0
     raise AssertionError(args.command)
 

@@ -40,22 +40,12 @@ def class_map(instances: np.ndarray, objects: dict) -> np.ndarray:
     return lut[instances]
 
 
-def boundary_map(instances: np.ndarray) -> np.ndarray:
-    """(H, W) bool: pixels of an instance that touch a different instance id (incl. 0)."""
-    inst = instances
-    edge = np.zeros(inst.shape, bool)
-    edge[:-1] |= inst[:-1] != inst[1:]
-    edge[1:] |= inst[1:] != inst[:-1]
-    edge[:, :-1] |= inst[:, :-1] != inst[:, 1:]
-    edge[:, 1:] |= inst[:, 1:] != inst[:, :-1]
-    return edge & (inst > 0)
-
-
 def resize_labels(labels: np.ndarray, size: int) -> np.ndarray:
-    """Nearest-neighbour resize of an integer label map to (size, size)."""
+    """Nearest-neighbour resize of an integer label map to (size, size), pixel centres aligned
+    as in the RGB resizes (OpenCV's plain INTER_NEAREST is shifted by half a pixel)."""
     if labels.shape == (size, size):
         return labels
-    return cv2.resize(labels.astype(np.int32), (size, size), interpolation=cv2.INTER_NEAREST)
+    return cv2.resize(labels.astype(np.int32), (size, size), interpolation=cv2.INTER_NEAREST_EXACT)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -96,6 +86,51 @@ def sample_frames(root: str | os.PathLike, split: str, *, max_frames: int, strid
             n += 1
             if n >= max_frames:
                 return
+
+
+@dataclass
+class Interaction:
+    """The frame before an expert interaction and the instance it acts on."""
+
+    frame: Frame
+    target: int  # instance id of the target object in `frame.instances`
+    class_id: int  # MOCA's class of the target (what the IPM predicts)
+    action: str
+
+
+def interaction_frames(root: str | os.PathLike, split: str, *, max_frames: int, frame_size: int,
+                       splits_file: str = "", seed: int = 0,
+                       frame_source: Callable[[dict, int], list] | None = None) -> list[Interaction]:
+    """The frames in which the split's experts interact (Pickup, Put, Open, Toggle, Slice, ...),
+    with the target object's instance: what a mask generator must get right for the agent."""
+    from moca_jax.alfred_spec import class_label_from_object_id, has_interaction
+    from moca_jax.data import schema
+    from moca_jax.env.trajectory import interaction_object_id
+
+    source = frame_source or replay
+    refs = list(schema.iter_split(root, schema.resolve_splits_file(root, splits_file or None), split))
+    seen, out = set(), []
+    for i in np.random.default_rng(seed).permutation(len(refs)):
+        ref = refs[int(i)]
+        if ref.task in seen:  # the split file lists a trajectory once per annotation
+            continue
+        seen.add(ref.task)
+        traj = ref.load()
+        frames = None
+        for k, low in enumerate(traj["plan"]["low_actions"]):
+            action = low["discrete_action"]["action"]
+            if not has_interaction(action):
+                continue
+            frames = frames if frames is not None else source(traj, frame_size)
+            f = as_frame(frames[k])
+            oid = interaction_object_id(low)
+            iids = [iid for iid, (o, _) in f.objects.items() if o == oid and (f.instances == iid).any()]
+            if not iids:  # not visible in the frame (cannot happen for the simulator's experts)
+                continue
+            out.append(Interaction(f, int(iids[0]), class_id(class_label_from_object_id(oid)), action))
+            if len(out) >= max_frames:
+                return out
+    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -148,5 +183,5 @@ def synthetic_frames(n: int, size: int = 64, seed: int = 0, **kw) -> list[Frame]
     return [synthetic_frame(rng, size, **kw) for _ in range(n)]
 
 
-__all__ = ["Frame", "as_frame", "class_map", "boundary_map", "resize_labels", "replay", "sample_frames",
-           "synthetic_frame", "synthetic_frames", "SYNTH_CLASSES"]
+__all__ = ["Frame", "Interaction", "interaction_frames", "as_frame", "class_map", "resize_labels", "replay",
+           "sample_frames", "synthetic_frame", "synthetic_frames", "SYNTH_CLASSES"]

@@ -8,7 +8,9 @@ No ImageNet (or MOCA Mask R-CNN) weights can be downloaded here, so:
   the instance frames; soft-target cross-entropy through a 1x1 head that is dropped afterwards.
   Reported: cell accuracy (argmax = the cell's dominant class) on `valid_unseen` frames, overall
   and over object cells (those whose dominant class is not background);
-- the segmenter's default weights come from `segmenter.train_segmenter` on the same frames.
+- the segmenter's default weights come from `segmenter.train_segmenter` on frames of the same
+  split (at most `segmenter_max_frames`); reported: mean IoU, AP@0.5, per class, and how often
+  its masks find the experts' interaction targets, on `valid_unseen`.
 
 Both are cached under `<data.root>/perception/` by a key of the settings they depend on,
 resumable (`trainer.py`), and made on demand by `ensure_encoder(cfg)` / `ensure_segmenter(cfg)`.
@@ -57,8 +59,10 @@ def _hash(obj) -> str:
 
 ENCODER_FIELDS = ("image_size", "encoder_width", "pretrain_steps", "pretrain_batch_size", "pretrain_lr",
                   "pretrain_max_frames", "frame_stride")
-SEGMENTER_FIELDS = ("segmenter_size", "segmenter_width", "segmenter_steps", "segmenter_batch_size",
-                    "segmenter_lr", "segmenter_fg_weight", "pretrain_max_frames", "frame_stride")
+SEGMENTER_FIELDS = ("segmenter_size", "segmenter_width", "segmenter_levels", "segmenter_stem", "segmenter_steps",
+                    "segmenter_batch_size", "segmenter_crop", "segmenter_lr", "segmenter_fg_weight",
+                    "segmenter_class_balance", "segmenter_boundary_weight", "segmenter_focal_gamma",
+                    "segmenter_background_bias", "segmenter_augment", "segmenter_max_frames", "frame_stride")
 
 
 def perception_dir(cfg) -> Path:
@@ -247,34 +251,86 @@ def ensure_encoder(cfg, *, progress: bool = True) -> Path:
 
 
 def train_default_segmenter(cfg, *, out: str | os.PathLike | None = None, frame_source=None, progress: bool = True,
-                            train_frames: list[Frame] | None = None, eval_frames: list[Frame] | None = None) -> Path:
-    from moca_jax.perception.segmenter import Segmenter, evaluate_detections, save_segmenter, train_segmenter
+                            train_frames: list[Frame] | None = None, eval_frames: list[Frame] | None = None,
+                            eval_interactions: list | None = None) -> Path:
+    """Train (or resume) the segmenter of `cfg`; writes the weights and a JSON report of its
+    unseen-scene quality (`unseen_*`: mean IoU, AP@0.5, per class, and on the interaction
+    targets of the split's experts); returns the path."""
+    import time
+
+    from moca_jax.perception.frames import interaction_frames
+    from moca_jax.perception.segmenter import (Segmenter, calibrate_background_bias, evaluate_detections,
+                                               evaluate_interactions, save_segmenter, train_segmenter)
 
     p = cfg.perception
     out = Path(out) if out else default_segmenter_path(cfg)
+    bias = _background_bias(p.segmenter_background_bias)
+    timings = {}
+    t0 = time.perf_counter()
     if train_frames is None:
-        train_frames = collect(cfg, cfg.data.train_split, p.pretrain_max_frames, frame_source=frame_source,
+        train_frames = collect(cfg, cfg.data.train_split, p.segmenter_max_frames, frame_source=frame_source,
                                progress=progress)
-    params = train_segmenter(train_frames, size=p.segmenter_size, width=p.segmenter_width, steps=p.segmenter_steps,
-                             batch=p.segmenter_batch_size, lr=p.segmenter_lr, fg_weight=p.segmenter_fg_weight,
-                             seed=cfg.train.seed,
-                             work_dir=out.with_suffix(".work"), checkpoint_every=p.checkpoint_every, progress=progress)
+    timings["frames_s"] = round(time.perf_counter() - t0, 1)
+    t0 = time.perf_counter()
+    variables = train_segmenter(train_frames, size=p.segmenter_size, width=p.segmenter_width, levels=p.segmenter_levels,
+                                stem=p.segmenter_stem, steps=p.segmenter_steps, batch=p.segmenter_batch_size,
+                                crop=p.segmenter_crop, lr=p.segmenter_lr, fg_weight=p.segmenter_fg_weight, class_balance=p.segmenter_class_balance,
+                                boundary_weight=p.segmenter_boundary_weight, focal_gamma=p.segmenter_focal_gamma,
+                                augment=p.segmenter_augment,
+                                seed=cfg.train.seed, work_dir=out.with_suffix(".work"),
+                                checkpoint_every=p.checkpoint_every, progress=progress)
+    timings["train_s"] = round(time.perf_counter() - t0, 1)  # of this call (a resumed run: the rest)
     report = {"train_frames": len(train_frames), "size": p.segmenter_size, "width": p.segmenter_width,
-              "steps": p.segmenter_steps, "batch_size": p.segmenter_batch_size}
-    if eval_frames is None and p.eval_max_frames > 0:
+              "levels": p.segmenter_levels, "stem": p.segmenter_stem, "steps": p.segmenter_steps,
+              "batch_size": p.segmenter_batch_size, "crop": p.segmenter_crop, "timings": timings}
+    if p.eval_max_frames > 0:
         try:
-            eval_frames = collect(cfg, UNSEEN_SPLIT, p.eval_max_frames, frame_source=frame_source, progress=progress)
-        except Exception as e:
+            if eval_frames is None:
+                eval_frames = collect(cfg, UNSEEN_SPLIT, p.eval_max_frames, frame_source=frame_source,
+                                      progress=progress)
+            if eval_interactions is None and frame_source is None:
+                eval_interactions = interaction_frames(cfg.data.root, UNSEEN_SPLIT, max_frames=p.eval_max_frames,
+                                                       frame_size=cfg.env.frame_size,
+                                                       splits_file=cfg.data.splits_file, seed=cfg.data.sim_seed)
+        except Exception as e:  # no unseen split: report without it
             report["unseen_error"] = str(e)
+    seg = Segmenter(variables, size=p.segmenter_size, width=p.segmenter_width, levels=p.segmenter_levels,
+                    stem=p.segmenter_stem, min_pixels=p.segmenter_min_pixels,
+                    score_threshold=p.segmenter_score_threshold, batch_size=16)
+
+    if bias is None:  # calibrated on (a spread of) the training frames: no unseen data
+        t0 = time.perf_counter()
+        bias, scores = calibrate_background_bias(seg, train_frames[::max(1, len(train_frames) // 100)][:100])
+        report["background_bias_calibration"] = {"train_mean_iou": scores, "chosen": bias}
+        timings["calibrate_s"] = round(time.perf_counter() - t0, 1)
+    seg.background_bias = report["background_bias"] = float(bias)
+
+    def detect_all(rgbs):
+        return [d for s in range(0, len(rgbs), 32) for d in seg.detect(np.stack(rgbs[s:s + 32]))]
+
+    focus = {it.class_id for it in eval_interactions} if eval_interactions else None
     if eval_frames:
-        seg = Segmenter(params, size=p.segmenter_size, width=p.segmenter_width, min_pixels=p.segmenter_min_pixels,
-                        score_threshold=p.segmenter_score_threshold)
-        dets = [d for s in range(0, len(eval_frames), 32)
-                for d in seg.detect(np.stack([f.rgb for f in eval_frames[s:s + 32]]))]
-        report.update({f"unseen_{k}": v for k, v in evaluate_detections(eval_frames, dets).items()})
-    save_segmenter(out, params, {"size": p.segmenter_size, "width": p.segmenter_width, "report": report})
+        t0 = time.perf_counter()
+        dets = detect_all([f.rgb for f in eval_frames])
+        timings["detect_frames_per_s"] = round(len(eval_frames) / (time.perf_counter() - t0), 1)
+        report.update({f"unseen_{k}": v for k, v in evaluate_detections(eval_frames, dets, focus=focus).items()})
+    if eval_interactions:
+        dets = detect_all([it.frame.rgb for it in eval_interactions])
+        report["unseen_interactions"] = evaluate_interactions(eval_interactions, dets)
+    save_segmenter(out, variables, {"size": p.segmenter_size, "width": p.segmenter_width, "levels": p.segmenter_levels,
+                                    "stem": p.segmenter_stem, "background_bias": float(bias), "report": report})
     atomic_write_json(out.with_suffix(".json"), report, indent=1)
     return out
+
+
+def _background_bias(value: str) -> float | None:
+    """`perception.segmenter_background_bias`: 'auto' (None: calibrate) or a number."""
+    if str(value).strip().lower() == "auto":
+        return None
+    try:
+        return float(value)
+    except ValueError:
+        raise ValueError(f"perception.segmenter_background_bias={value!r}: expected 'auto' or a number") from None
 
 
 def ensure_segmenter(cfg, *, progress: bool = True) -> Path:

@@ -9,6 +9,7 @@ import pytest
 from moca_jax.perception import pretrain
 from moca_jax.perception.encoder import load_encoder
 from moca_jax.perception.frames import synthetic_frames
+from moca_jax.perception.segmenter import Segmenter
 from moca_jax.perception.trainer import train_loop
 
 
@@ -56,3 +57,25 @@ def test_pretrain_writes_cached_loadable_encoder(tmp_path, tiny_cfg):
     assert pretrain.default_encoder_path(cfg.replace("perception.pretrain_steps=4")) != out
     with pytest.raises(FileNotFoundError, match="encoder_weights"):
         pretrain.ensure_encoder(cfg.replace("perception.encoder_weights=/nope.npz"))
+
+
+def test_default_segmenter_is_cached_with_a_report(tmp_path, tiny_cfg):
+    cfg = tiny_cfg.replace("perception.segmenter_size=32", "perception.segmenter_width=4", "perception.segmenter_levels=3",
+                           "perception.segmenter_crop=16", "perception.segmenter_steps=0",
+                           "perception.segmenter_batch_size=4", "perception.checkpoint_every=1")
+    frames = synthetic_frames(6, 48, seed=3)
+    out = pretrain.train_default_segmenter(cfg, progress=False, train_frames=frames, eval_frames=frames[:2])
+    # the objectness offset is calibrated on training frames and travels with the weights
+    assert Segmenter.from_file(out).background_bias == json.loads(out.with_suffix(".json").read_text())["background_bias"]
+    assert out == pretrain.default_segmenter_path(cfg) and out.is_file()
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["train_frames"] == 6 and report["crop"] == 16 and report["unseen_frames"] == 2
+    assert 0.0 <= report["unseen_mean_iou"] <= 1.0 and "unseen_per_class" in report
+    assert pretrain.ensure_segmenter(cfg) == out  # cached
+    assert pretrain.default_segmenter_path(cfg.replace("perception.segmenter_class_balance=0")) != out
+    with pytest.raises(ValueError, match="segmenter_crop=10"):
+        pretrain.train_default_segmenter(cfg.replace("perception.segmenter_crop=10"), out=tmp_path / "x.npz",
+                                         progress=False, train_frames=frames, eval_frames=[])
+    with pytest.raises(ValueError, match="segmenter_background_bias='x'"):
+        pretrain.train_default_segmenter(cfg.replace("perception.segmenter_background_bias=x"), out=tmp_path / "y.npz",
+                                         progress=False, train_frames=frames, eval_frames=[])
