@@ -27,6 +27,21 @@ STEPS = 250
 MAX_LEN = 40  # the shorter trajectories only: a short scan keeps the test fast
 
 
+def _init_params(model, batch, seed):
+    """The model's initial parameters, created through the agent's two methods (encode +
+    decode_step make every parameter): much cheaper to compile than an init through the scan."""
+    def init(m, batch, feats, prev):
+        enc = m.encode(batch)
+        return m.decode_step(enc, enc["carry"], feats, prev)
+
+    keys = jax.random.split(jax.random.key(seed))
+    B = batch["frames"].shape[0]
+    fn = jax.jit(lambda b, f: model.init({"params": keys[0], "dropout": keys[1]}, b, f,
+                                         jnp.full((B,), -1, jnp.int32), method=init)["params"])
+    return fn({k: batch[k] for k in ("goal", "goal_len", "instr", "instr_len", "goal_instr",
+                                     "goal_instr_len")}, batch["frames"][:, 0])
+
+
 @pytest.fixture(scope="module")
 def overfit(tmp_path_factory):
     from moca_jax import pipeline
@@ -55,8 +70,7 @@ def overfit(tmp_path_factory):
     jb = {k: jnp.asarray(batch[k]) for k in step_lib.BATCH_KEYS if k in batch}
     model = build_model(cfg.model, prep.vocab_size, train=True)
     tx = step_lib.make_optimizer(cfg.train, 1)
-    init = jax.jit(lambda b: step_lib.init_params(model, b, cfg.train.seed))  # eager init: ~50 s
-    state = step_lib.TrainState.create(init(jb), tx)
+    state = step_lib.TrainState.create(_init_params(model, jb, cfg.train.seed), tx)
     train_step = jax.jit(step_lib.make_train_step(model, tx, cfg), donate_argnums=(0,))
     key = jax.random.key(0)
     for _ in range(STEPS):
