@@ -32,8 +32,14 @@ def get_config() -> Config:
     cfg.perception.pretrain_batch_size = 16
     cfg.perception.pretrain_max_frames = 1500
     cfg.perception.eval_max_frames = 300
+    # Segmenter (moca_jax/perception/segmenter.py): 160 px input, U-Net at 80 px, 300 steps of
+    # 16 augmented frames at lr 1e-2 (760 s measured on the shared 2 cores, load 3-5).
+    cfg.perception.segmenter_size = 160
     cfg.perception.segmenter_steps = 300
-    cfg.perception.segmenter_batch_size = 8
+    cfg.perception.segmenter_batch_size = 16
+    cfg.perception.segmenter_lr = 1e-2
+    cfg.perception.segmenter_fg_weight = 1.0
+    cfg.perception.segmenter_max_frames = 1500
     cfg.train.lr = 1e-3
     cfg.train.epochs = 12
     cfg.train.batch_size = 8
@@ -41,8 +47,9 @@ def get_config() -> Config:
     cfg.train.log_every = 5
     cfg.eval.max_steps = 150
     # The instance segmenter trained at CPU sizes is far from a Mask R-CNN (unseen-scene mean IoU
-    # ~0.04 at these step counts), which would hide every policy difference behind failed
-    # interactions. The quick config therefore localises with the simulator's ground-truth
+    # 0.025, AP@0.5 0.013; its most confident mask of the target's class selects the expert's
+    # target in 38 % of interaction frames), which would hide every policy difference behind
+    # failed interactions. The quick config therefore localises with the simulator's ground-truth
     # instances (OCL's class choice and instance association still decide which one);
     # `--set eval.mask_generator=learned` evaluates with the learned segmenter instead.
     cfg.eval.mask_generator = "oracle"
