@@ -578,8 +578,8 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
     return rows
 
 
-# Teacher-forced validation figures the trainer logs (metrics.jsonl), read at the best_seen
-# checkpoint: a finer signal than success when every row's success is at the floor.
+# Offline validation figures the trainer logs (metrics.jsonl; gold frames, the decoder feeding
+# back its own argmax as in training), read at the best_seen checkpoint: a finer signal than success when every row's success is at the floor.
 OFFLINE = ("action_acc", "class_acc")
 
 
@@ -673,7 +673,7 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
                           "episodes": " / ".join(str(r["summary"].get(s, {}).get("episodes", "-"))
                                                  for s in splits),
                           "error": run.get("error", "")})
-    lines += ["## Teacher-forced validation accuracy (trainer's metrics at the best_seen checkpoint, %)", "",
+    lines += ["## Offline validation accuracy (trainer's metrics at the best_seen checkpoint, gold frames, the decoder's own previous actions, %)", "",
               format_table(offline_rows(summary_rows, splits)), ""]
     lines += ["## Runs", "", format_table(times), ""]
     return "\n".join(lines)

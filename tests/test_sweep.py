@@ -222,7 +222,7 @@ def test_table_layout_and_values(tmp_path, fakes):
     mean, ci = sweep.mean_interval(expected)
     assert a["mean"] == pytest.approx(mean) and a["ci95"] == pytest.approx(ci)
 
-    lines = (out / "table.md").read_text().split("## Teacher")[0].splitlines()
+    lines = (out / "table.md").read_text().split("## Offline")[0].splitlines()
     header = next(l for l in lines if l.startswith("| #"))
     cols = [c.strip() for c in header.strip("|").split("|")]
     assert cols[:5] == ["#", "FPP", "OCL", "DF", "DA"]
@@ -300,7 +300,7 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
         for split in ("valid_seen", "valid_unseen"):
             stat = row["summary"][split]["success_rate"]
             assert stat["n"] == 1 and 0.0 <= stat["mean"] <= 100.0
-    table = proc.stdout.split("## Teacher")[0]
+    table = proc.stdout.split("## Offline")[0]
     assert sum(1 for l in table.splitlines() if re.match(r"\| \([a-h]\)", l)) == len(ran)
 
 
