@@ -5,8 +5,9 @@
 A preset is a list of rows (each a set of dotted config overrides, with the paper's numbers for
 that row). Every (row, seed) is one *run*: train, then evaluate on the validation splits. Runs
 are cached by their resolved config: the training part by the hash of every section but `eval`
-(so evaluation-only ablations such as Table 4's IA/OE reuse the trained model) and the
-evaluation part by the hash of the `eval` section. A finished piece has a marker file and is never
+and the segmenter's `perception.segmenter_*` keys (so evaluation-only ablations such as Table 4's
+IA/OE, or a retrained segmenter, reuse the trained model) and the evaluation part by the hash of
+the `eval` section and the segmenter's keys. A finished piece has a marker file and is never
 recomputed; an interrupted training resumes through the trainer's own resume (same run folder).
 Because the cache lives in one folder for all presets (`--cache`, default `<train.runs_dir>/sweep`),
 the full-MOCA row that appears in every table is trained once.
@@ -19,6 +20,7 @@ the value alone), with the paper's figure beside each.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -245,6 +247,29 @@ class Unit:
         return (self.eval_dir / EVAL_DONE).is_file() and (self.eval_dir / EVAL_RESULTS).is_file()
 
 
+# The instance segmenter is trained apart from the policy (lazily, for evaluations with learned
+# masks): its settings key the evaluation, not the trained model.
+SEGMENTER_PREFIX = "segmenter_"
+
+
+def _hash(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def train_hash(cfg: Config) -> str:
+    """What determines a trained model: every section but `eval`, less the segmenter's keys."""
+    d = {k: v for k, v in to_dict(cfg).items() if k in TRAIN_SECTIONS}
+    d["perception"] = {k: v for k, v in d["perception"].items() if not k.startswith(SEGMENTER_PREFIX)}
+    return _hash(d)
+
+
+def eval_hash(cfg: Config) -> str:
+    """What determines an evaluation of a trained model: `eval` and the segmenter's keys."""
+    per = to_dict(cfg)["perception"]
+    return _hash({"eval": to_dict(cfg)["eval"],
+                  "segmenter": {k: v for k, v in per.items() if k.startswith(SEGMENTER_PREFIX)}})
+
+
 def seeds_for(base_seed: int, n: int) -> list[int]:
     """Seed k of a sweep is the config's train.seed + k (seed 0 of a sweep = the config's own run)."""
     return [base_seed + k for k in range(n)]
@@ -267,8 +292,8 @@ def plan(preset: Preset, base: Config, seeds: list[int], cache: Path,
                 cfg = base.replace(*row.overrides, f"train.seed={seed}")
             except ConfigError as e:
                 raise SweepError(f"row {row.key!r} of preset {preset.name!r} does not apply to this config: {e}") from e
-            train_key = f"{config_hash(cfg, sections=TRAIN_SECTIONS)}-s{seed}"
-            eval_key = config_hash(cfg, sections=("eval",))
+            train_key = f"{train_hash(cfg)}-s{seed}"
+            eval_key = eval_hash(cfg)
             run_dir = cache / train_key
             units.append(Unit(row, seed, cfg, train_key, eval_key, run_dir, run_dir / "sweep_eval" / eval_key))
     return units

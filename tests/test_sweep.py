@@ -339,3 +339,16 @@ def test_an_evaluation_with_errored_episodes_is_not_cached(tmp_path, monkeypatch
     assert rc == 1
     assert "episodes raised errors" in (out / "table.md").read_text()
     assert not list(cache.glob("*/sweep_eval/*/" + sweep.EVAL_DONE))
+
+
+def test_segmenter_settings_key_the_evaluation_not_the_trained_model():
+    from moca_jax.config import load_config
+    from moca_jax.sweep import eval_hash, train_hash
+
+    base = load_config(TINY)
+    seg = base.replace("perception.segmenter_steps=7")
+    assert train_hash(seg) == train_hash(base) and eval_hash(seg) != eval_hash(base)
+    enc = base.replace("perception.pretrain_steps=7")  # the encoder makes the features: training
+    assert train_hash(enc) != train_hash(base) and eval_hash(enc) == eval_hash(base)
+    ev = base.replace("eval.ia=false")
+    assert train_hash(ev) == train_hash(base) and eval_hash(ev) != eval_hash(base)
