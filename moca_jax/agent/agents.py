@@ -99,34 +99,39 @@ def expert_action(traj: dict, k: int, obs) -> tuple[str, np.ndarray | None]:
     return action, mask if mask is not None else empty_mask(_frame_hw(obs))
 
 
-class ExpertAgent:
+class PerEpisodeAgent:
+    """An agent that decides each row on its own: `act` skips the inactive rows and asks
+    `decide(i, obs, forced)` for every active one (`forced`: that row's (action, mask) or None)."""
+
+    def act(self, observations, active, forced):
+        return [self.decide(i, obs, forced[i]) if active[i] else None
+                for i, obs in enumerate(observations)]
+
+    def decide(self, i: int, obs, forced) -> Decision:
+        raise NotImplementedError
+
+
+class ExpertAgent(PerEpisodeAgent):
     """Replays `plan.low_actions` with ground-truth masks, then STOP (the 100 % baseline)."""
 
     def begin(self, episodes, observations):
         self.episodes = list(episodes)
         self.k = [0] * len(self.episodes)
 
-    def act(self, observations, active, forced):
-        out: list[Decision | None] = []
-        for i, obs in enumerate(observations):
-            if not active[i]:
-                out.append(None)
-                continue
-            if forced[i] is not None:
-                action, mask = forced[i]
-            else:
-                plan = self.episodes[i].traj["plan"]["low_actions"]
-                if self.k[i] >= len(plan):
-                    out.append(Decision(action=STOP, predicted=STOP))
-                    continue
-                action, mask = expert_action(self.episodes[i].traj, self.k[i], obs)
-            high = self.episodes[i].traj["plan"]["low_actions"][self.k[i]]["high_idx"]
-            self.k[i] += 1
-            out.append(Decision(action=action, mask=mask, predicted=action, subgoal_idx=high))
-        return out
+    def decide(self, i, obs, forced):
+        plan = self.episodes[i].traj["plan"]["low_actions"]
+        if forced is not None:
+            action, mask = forced
+        else:
+            if self.k[i] >= len(plan):
+                return Decision(action=STOP, predicted=STOP)
+            action, mask = expert_action(self.episodes[i].traj, self.k[i], obs)
+        high = plan[self.k[i]]["high_idx"]
+        self.k[i] += 1
+        return Decision(action=action, mask=mask, predicted=action, subgoal_idx=high)
 
 
-class OCLExpertAgent:
+class OCLExpertAgent(PerEpisodeAgent):
     """The expert's low actions, but each interaction's mask is the one OCL + IA choose for the
     gold class from `mask_generator`: a perfect policy behind MOCA's localisation. Its success
     rate is the ceiling that mask generator and instance association put on a model agent."""
@@ -139,37 +144,29 @@ class OCLExpertAgent:
         self.k = [0] * len(self.episodes)
         self.ia = [IAState() for _ in self.episodes]
 
-    def act(self, observations, active, forced):
-        out: list[Decision | None] = []
-        for i, obs in enumerate(observations):
-            if not active[i]:
-                out.append(None)
-                continue
-            if forced[i] is not None:
-                out.append(Decision(action=forced[i][0], mask=forced[i][1]))
-                self.k[i] += 1
-                continue
-            plan = self.episodes[i].traj["plan"]["low_actions"]
-            if self.k[i] >= len(plan):
-                out.append(Decision(action=STOP, predicted=STOP))
-                continue
-            low = plan[self.k[i]]
+    def decide(self, i, obs, forced):
+        if forced is not None:
             self.k[i] += 1
-            action = low["discrete_action"]["action"]
-            decision = Decision(action=action, predicted=action, subgoal_idx=low["high_idx"])
-            if has_interaction(action):
-                api = low.get("api_action", {})
-                target = api.get("receptacleObjectId") if action == "PutObject" else api.get("objectId")
-                decision.pred_class = class_id(class_label_from_object_id(target))
-                chosen, self.ia[i] = select_instance(self.mask_generator(obs), decision.pred_class,
-                                                     self.ia[i], ia=self.ia_on, tie_break=self.tie_break)
-                decision.no_instance = chosen is None
-                decision.mask = empty_mask(_frame_hw(obs)) if chosen is None else np.asarray(chosen.mask) > 0
-            out.append(decision)
-        return out
+            return Decision(action=forced[0], mask=forced[1])
+        plan = self.episodes[i].traj["plan"]["low_actions"]
+        if self.k[i] >= len(plan):
+            return Decision(action=STOP, predicted=STOP)
+        low = plan[self.k[i]]
+        self.k[i] += 1
+        action = low["discrete_action"]["action"]
+        decision = Decision(action=action, predicted=action, subgoal_idx=low["high_idx"])
+        if has_interaction(action):
+            api = low.get("api_action", {})
+            target = api.get("receptacleObjectId") if action == "PutObject" else api.get("objectId")
+            decision.pred_class = class_id(class_label_from_object_id(target))
+            chosen, self.ia[i] = select_instance(self.mask_generator(obs), decision.pred_class,
+                                                 self.ia[i], ia=self.ia_on, tie_break=self.tie_break)
+            decision.no_instance = chosen is None
+            decision.mask = empty_mask(_frame_hw(obs)) if chosen is None else np.asarray(chosen.mask) > 0
+        return decision
 
 
-class RandomAgent:
+class RandomAgent(PerEpisodeAgent):
     """Uniform over the 12 low actions, a random visible object's mask at interactions; it
     never predicts STOP, so episodes end at max_fails or max_steps. Seeded per episode."""
 
@@ -180,24 +177,17 @@ class RandomAgent:
         self.rngs = [np.random.default_rng([self.seed, zlib.crc32(f"{e.task}:{e.repeat_idx}".encode())])
                      for e in episodes]
 
-    def act(self, observations, active, forced):
-        out: list[Decision | None] = []
-        for i, obs in enumerate(observations):
-            if not active[i]:
-                out.append(None)
-                continue
-            if forced[i] is not None:
-                out.append(Decision(action=forced[i][0], mask=forced[i][1]))
-                continue
-            rng = self.rngs[i]
-            action = LOW_ACTIONS[int(rng.integers(len(LOW_ACTIONS)))]
-            mask = None
-            if has_interaction(action):
-                ids = sorted(int(x) for x in np.unique(np.asarray(obs.instances)) if x != 0)
-                mask = (np.asarray(obs.instances) == ids[int(rng.integers(len(ids)))]) if ids \
-                    else empty_mask(_frame_hw(obs))
-            out.append(Decision(action=action, mask=mask, predicted=action))
-        return out
+    def decide(self, i, obs, forced):
+        if forced is not None:
+            return Decision(action=forced[0], mask=forced[1])
+        rng = self.rngs[i]
+        action = LOW_ACTIONS[int(rng.integers(len(LOW_ACTIONS)))]
+        mask = None
+        if has_interaction(action):
+            ids = sorted(int(x) for x in np.unique(np.asarray(obs.instances)) if x != 0)
+            mask = (np.asarray(obs.instances) == ids[int(rng.integers(len(ids)))]) if ids \
+                else empty_mask(_frame_hw(obs))
+        return Decision(action=action, mask=mask, predicted=action)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -15,7 +15,6 @@ Reference (MOCA's PyTorch code, same 2-core CPU, 2 threads): 1,680 ms/step at ba
 from __future__ import annotations
 
 import os
-import resource
 import statistics
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
+from moca_jax.bench import peak_rss_mb
 from moca_jax.config import load_config
 from moca_jax.models import build_model, count_params
 from moca_jax.models.fake_batch import random_batch
@@ -45,10 +45,6 @@ def add_arguments(parser):
     g.add_argument("--train-plain-grads", action="store_true",
                    help="differentiate the plain scan (no deferred weight gradients), for comparison")
     g.add_argument("--train-no-decode", action="store_true", help="skip the decoder-step latency")
-
-
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
 def _time(fn, repeats: int, warmup: int) -> tuple[float, float]:
@@ -112,7 +108,7 @@ def _bench_config(path: str, batch: int, args) -> dict:
     if not args.train_no_decode:
         row["decode_step_ms"], row["decode_cpu_ms"] = _decode_latency(cfg, holder[0].params, b,
                                                                       vocab, args)
-    row["peak_rss_MB"] = _peak_rss_mb()
+    row["peak_rss_MB"] = peak_rss_mb()
     row["load_avg"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return row
 
