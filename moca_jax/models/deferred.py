@@ -1,8 +1,8 @@
 """Exact gradients with the decoder's weight gradients computed AFTER the time scan.
 
 Differentiating a scan accumulates each closed-over weight's gradient step by step: at batch 4,
-every one of the T steps does a rank-4 update of every decoder kernel (2 x 2295 x 4096 for the
-LSTM cells alone), reading and writing ~75 MB per step: most of the backward pass on a CPU.
+every one of the T steps does a rank-4 update of every decoder kernel (2 x 2295 x 4096 for
+MOCA's LSTM cells alone), reading and writing ~75 MB per step: most of the backward pass on a CPU.
 Instead, with `MOCA(deferred_grads=True)` the in-scan matmuls y = x @ W see stop_gradient(W),
 sow their inputs x and carry a zero perturbation on y (`layers.deferred_matmul`). The gradient
 w.r.t. the perturbations is dL/dy at every step, and dL/dW = sum_t x_t^T dL/dy_t is then ONE

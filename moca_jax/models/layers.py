@@ -99,7 +99,9 @@ class Linear(nn.Module):
     deferred: bool = False  # see deferred_matmul
 
     @nn.compact
-    def __call__(self, x):
+    def __call__(self, x, deferred: bool | None = None):
+        """`deferred` overrides the module's setting for this call (e.g. the same weights used
+        once outside the decoder's scan, where plain autodiff is right)."""
         fan_in = x.shape[-1]
         if self.torch_init:
             bound = 1.0 / math.sqrt(fan_in)
@@ -107,7 +109,7 @@ class Linear(nn.Module):
         else:
             k_init, b_init = nn.initializers.lecun_normal(), nn.initializers.zeros
         kernel = self.param("kernel", k_init, (fan_in, self.features))
-        y = deferred_matmul(self, x, kernel, self.deferred)
+        y = deferred_matmul(self, x, kernel, self.deferred if deferred is None else deferred)
         if self.use_bias:
             y = y + self.param("bias", b_init, (self.features,))
         return y
@@ -158,7 +160,8 @@ class FusedLSTMCell(nn.Module):
     """torch.nn.LSTMCell(in, hidden) as ONE matmul: [x; h] @ W + b with W (in+hidden, 4*hidden).
 
     Same parameter count as torch's W_ih, W_hh, minus one of its two (redundant) biases, which
-    are summed into one at initialisation.
+    are summed into one at initialisation. `z_extra` adds pre-activations computed elsewhere:
+    the decoder's language rows of W_ih live in their own Linear (see `DecoderCell`).
     """
 
     hidden: int
@@ -166,7 +169,7 @@ class FusedLSTMCell(nn.Module):
     deferred: bool = False  # see deferred_matmul
 
     @nn.compact
-    def __call__(self, carry, x):
+    def __call__(self, carry, x, z_extra=None):
         h, c = carry
         fan = x.shape[-1] + self.hidden
         if self.torch_init:
@@ -177,6 +180,8 @@ class FusedLSTMCell(nn.Module):
         kernel = self.param("kernel", k_init, (fan, 4 * self.hidden))
         bias = self.param("bias", b_init, (4 * self.hidden,))
         z = deferred_matmul(self, jnp.concatenate([x, h], axis=-1), kernel, self.deferred) + bias
+        if z_extra is not None:
+            z = z + z_extra
         return lstm_gates(z, c)
 
 

@@ -10,7 +10,9 @@ Everything that does not feed back into the recurrence is kept OUT of the scan a
 once on the stacked (B, T, ...) tensors: the language key projections, the frame dropout, the
 ALFRED visual encoder (`df=false`), the class head, the mask decoder and the progress/subgoal
 heads. Only what the recurrence needs at step t stays inside: attention query, dynamic filters,
-the LSTM cells and the action head (its argmax is the next input).
+the LSTM cells and the action head (its argmax is the next input). Where it reads less memory,
+even the LSTMs' language input is projected once per episode (`language_projected`): the
+attention-weighted sum of projected tokens equals the projection of the attended language.
 
 Ablations (see `moca_jax.config.ModelConfig`): `fpp=false` one stream over goal_instr that
 predicts both action and class; `ocl=false` ALFRED's mask decoder instead of the class head;
@@ -66,12 +68,38 @@ def visual_size(cfg: ModelConfig, h: int, w: int) -> int:
     return h * w * cfg.n_df
 
 
+def language_projected(cfg: ModelConfig, train: bool, B: int, L: int, D: int,
+                       path: str = "auto") -> bool:
+    """Whether the decoder projects the language tokens once per episode (enc @ W_lang, B x L
+    rows) instead of multiplying the attended language by W_lang at every step.
+
+    Both give the same pre-activations (the attention weights sum to one and W_lang is
+    linear), so this is only a question of memory traffic, which bounds the decoder on a CPU.
+    Per step the direct path reads W_lang (D x 4H) once forward and once backward; the
+    projected path reads the (B, L, 4H) projection forward and backward and, in training,
+    reads and writes its gradient accumulator: cheaper iff 4*B*L < 2*D (training) or
+    B*L < D (acting). MOCA's paper config at batch 4: the 50 instruction tokens (200 rows)
+    and the 10 goal tokens are projected; at batch 16 only the goal is. Input dropout acts on
+    the attended language itself, so with it the direct path is the only exact one.
+    """
+    if path not in ("auto", "projected", "direct"):
+        raise ValueError(f"lang_path must be 'auto', 'projected' or 'direct', got {path!r}")
+    if train and cfg.input_dropout > 0:
+        if path == "projected":
+            raise ValueError("lang_path='projected' is not exact with model.input_dropout > 0")
+        return False
+    if path != "auto":
+        return path == "projected"
+    return (4 * B * L < 2 * D) if train else (B * L < D)
+
+
 class DecoderCell(nn.Module):
     """One decoder step of every stream plus the tied action embedding and `go`."""
 
     cfg: ModelConfig
     train: bool = True
     deferred: bool = False  # defer in-scan weight gradients (moca_jax.models.deferred)
+    lang_path: str = "auto"  # see `language_projected`
 
     def setup(self):
         c = self.cfg
@@ -86,6 +114,12 @@ class DecoderCell(nn.Module):
                                               name="dyn_filters")
         self.lstm = {s: FusedLSTMCell(2 * c.dhid, ti, deferred=dfr, name=f"lstm_{s}")
                      for s in self.streams}
+        # The rows of each LSTM's W_ih that read the attended language, as their own matrix
+        # (no bias: the cell's is the one). Its fan-in 2*dhid equals the cell's hidden size, so
+        # torch's LSTMCell init bound 1/sqrt(hidden) is Linear's 1/sqrt(fan_in).
+        self.lang_gates = {s: Linear(4 * 2 * c.dhid, ti, use_bias=False, deferred=dfr,
+                                     name=f"lang_gates_{s}")
+                           for s in self.streams}
         self.actor = Linear(c.demb, ti, deferred=dfr, name="actor")
         self.input_drop = nn.Dropout(c.input_dropout)
         self.hstate_drop = nn.Dropout(c.hstate_dropout)
@@ -99,20 +133,29 @@ class DecoderCell(nn.Module):
         e = self.action_emb(jnp.maximum(prev_action_B, 0))
         return jnp.where((prev_action_B < 0)[:, None], self.go[None, :], e)
 
+    def project_language(self, stream: str, enc_BLD: jax.Array) -> jax.Array | None:
+        """The language half of the stream's LSTM input, enc @ W_lang (B, L, 4H), once per
+        episode; None where the per-step matmul is cheaper (`language_projected`)."""
+        B, L, D = enc_BLD.shape
+        if not language_projected(self.cfg, self.train, B, L, D, self.lang_path):
+            return None
+        return self.lang_gates[stream](enc_BLD, deferred=False)
+
     def __call__(self, state, e_BE, visual, lang, state_keep=None):
         """state: {stream: (h, c)}; visual: dropped frames (B, h, w, C) with DF, else the encoded
-        (B, dframe); lang: {stream: (enc, keys, mask_or_None)}; state_keep: this step's dropout
-        multipliers of every stream's h and c, (B, S, 2, H), drawn ahead by `MOCA.__call__`
-        (None: nn.Dropout draws them here). Returns (state, outputs)."""
+        (B, dframe); lang: {stream: (enc, keys, mask_or_None, projected_or_None)};
+        state_keep: this step's dropout multipliers of every stream's h and c, (B, S, 2, H),
+        drawn ahead by `MOCA.__call__` (None: nn.Dropout draws them here).
+        Returns (state, outputs)."""
         det = not self.train
         S = len(self.streams)
         # The shared modules see both streams stacked along the batch: one matmul, not two.
         h_all = jnp.concatenate([state[s][0] for s in self.streams], axis=0)
         queries = jnp.split(nn.relu(self.attn_query(h_all)), S, axis=0)
-        wl = {}
+        wl, weights = {}, {}
         for s, q in zip(self.streams, queries):
-            enc, keys, mask = lang[s]
-            wl[s], _ = attend(enc, keys, q, mask)
+            enc, keys, mask, _ = lang[s]
+            wl[s], weights[s] = attend(enc, keys, q, mask)
         if self.cfg.df:
             v_all = self.dyn_filters(visual, jnp.stack([wl[s] for s in self.streams]))
             v = {s: v_all[i] for i, s in enumerate(self.streams)}
@@ -120,8 +163,18 @@ class DecoderCell(nn.Module):
             v = {s: visual for s in self.streams}
         new_state, outs = {}, {}
         for s in self.streams:
+            # The LSTM input [visual; attended language; previous action], also the heads' input.
             x = self.input_drop(jnp.concatenate([v[s], wl[s], e_BE], axis=-1), deterministic=det)
-            h, c = self.lstm[s](state[s], x)
+            nv, nl = v[s].shape[-1], wl[s].shape[-1]
+            x_vis, x_lang, x_act = jnp.split(x, [nv, nv + nl], axis=-1)
+            projected = lang[s][3]
+            if projected is None:
+                z_lang = self.lang_gates[s](x_lang)
+            else:
+                # attended @ W = sum_l a_l (enc_l @ W): the same pre-activations from the
+                # projected tokens, without reading the (2*dhid x 4H) matrix at every step.
+                z_lang = jnp.einsum("bl,blg->bg", weights[s], projected)
+            h, c = self.lstm[s](state[s], jnp.concatenate([x_vis, x_act], axis=-1), z_lang)
             # Dropout on both h and c after every step; the dropped state is what is carried.
             if state_keep is not None:
                 i = self.streams.index(s)
@@ -161,6 +214,9 @@ class MOCA(nn.Module):
     # Training-step optimisation (moca_jax.models.deferred): the decoder's weight gradients
     # are computed after the scan. Only `deferred.value_and_grad` may differentiate it.
     deferred_grads: bool = False
+    # How the decoder reads the attended language (`language_projected`); the same numbers
+    # either way: 'auto' (the cheaper), 'projected' or 'direct'.
+    lang_path: str = "auto"
 
     def setup(self):
         c = self.cfg
@@ -171,7 +227,7 @@ class MOCA(nn.Module):
                                             name=f"enc_{s}")
                          for s in self.streams}
         self.attn_key = Linear(c.attn_dim, ti, name="attn_key")  # shared by the streams
-        self.cell = DecoderCell(c, self.train, self.deferred_grads, name="decoder")
+        self.cell = DecoderCell(c, self.train, self.deferred_grads, self.lang_path, name="decoder")
         self.lang_drop = nn.Dropout(c.lang_dropout)
         if not c.df:
             self.vis_encoder = VisualEncoder(c.n_df, ti, name="vis_encoder")
@@ -186,7 +242,7 @@ class MOCA(nn.Module):
     # ------------------------------------------------------------------ language (once per episode)
 
     def encode(self, batch):
-        """Encode each stream's language. Returns {'lang': {stream: (enc, keys, mask)},
+        """Encode each stream's language. Returns {'lang': {stream: (enc, keys, mask, projected)},
         'carry': {stream: (h0, c0)}}; 'carry' is the decoder's initial state."""
         det = not self.train
         lang, carry = {}, {}
@@ -199,7 +255,8 @@ class MOCA(nn.Module):
             if stream_language(self.cfg, s) == "none":
                 enc, pooled = jnp.zeros_like(enc), jnp.zeros_like(pooled)
             keys = nn.relu(self.attn_key(enc))  # loop-invariant half of ScaledDotAttn
-            lang[s] = (enc, keys, valid if self.cfg.mask_padding else None)
+            lang[s] = (enc, keys, valid if self.cfg.mask_padding else None,
+                       self.cell.project_language(s, enc))
             carry[s] = (pooled, jnp.zeros_like(pooled))
         return {"lang": lang, "carry": carry}
 
@@ -271,3 +328,28 @@ def build_model(cfg: ModelConfig, vocab_size: int, train: bool = True) -> MOCA:
         raise ValueError(f"build_model: vocab_size must be > 2 (got {vocab_size}); pass the word "
                          "vocabulary's size")
     return MOCA(cfg, int(vocab_size), train)
+
+
+def upgrade_params(cfg: ModelConfig, params):
+    """Parameters saved before the decoder's language rows had their own matrix: each
+    `decoder/lstm_<stream>/kernel` then held W_ih and W_hh as rows [visual; language; action;
+    h]. Returns them in the current layout (the language rows moved to `lang_gates_<stream>`,
+    the same numbers); current parameters are returned unchanged."""
+    dec = params.get("decoder", {})
+    D, A = 2 * cfg.dhid, cfg.demb
+    moved = {}
+    for s in stream_names(cfg):
+        if f"lang_gates_{s}" in dec or f"lstm_{s}" not in dec:
+            continue
+        kernel = dec[f"lstm_{s}"]["kernel"]
+        nv = kernel.shape[0] - D - A - 2 * cfg.dhid
+        if nv <= 0:
+            raise ValueError(f"decoder/lstm_{s}/kernel has {kernel.shape[0]} rows: neither the "
+                             f"current layout nor the old one for dhid={cfg.dhid}, demb={A}")
+        xp = jnp if isinstance(kernel, jax.Array) else __import__("numpy")
+        moved[f"lstm_{s}"] = {**dec[f"lstm_{s}"],
+                              "kernel": xp.concatenate([kernel[:nv], kernel[nv + D:]], axis=0)}
+        moved[f"lang_gates_{s}"] = {"kernel": kernel[nv:nv + D]}
+    if not moved:
+        return params
+    return {**params, "decoder": {**dec, **moved}}

@@ -121,7 +121,9 @@ def load_for_inference(run_dir: str | Path, which: str = "best_seen") -> tuple[C
     finally:
         ckpts.close()
     params = item["params"] if which == "latest" else item
-    return cfg, vocab, jax.device_get(params)
+    from moca_jax.models.moca import upgrade_params  # older runs' decoder layout
+
+    return cfg, vocab, upgrade_params(cfg.model, jax.device_get(params))
 
 
 def read_metrics(run_dir: str | Path) -> list[dict]:

@@ -322,7 +322,11 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
     window: dict[str, float] = {}
     window_steps = 0
     if resume_meta is not None:
-        state, resume_meta = ckpts.restore("latest", comp.abstract_state)
+        try:
+            state, resume_meta = ckpts.restore("latest", comp.abstract_state)
+        except (ValueError, KeyError) as e:  # e.g. a parameter layout of an older version
+            raise ResumeError(f"{str(run_dir / 'checkpoints' / 'latest')!r} does not fit this "
+                              f"model's train state ({e}); start over with --fresh") from e
         start_epoch, start_index = resume_meta["epoch"], resume_meta["index"]
         best = {k: (math.inf if v is None else v) for k, v in resume_meta["best"].items()}
         window, window_steps = resume_meta["window"], resume_meta["window_steps"]

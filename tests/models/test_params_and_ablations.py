@@ -9,6 +9,7 @@ import pytest
 from moca_jax.config import load_config
 from moca_jax.models import build_model, count_params, torch_equivalent_count
 from moca_jax.models.fake_batch import random_batch
+from moca_jax.models.moca import language_projected, upgrade_params
 from moca_jax.training.step import init_params, loss_and_grads
 from tests.conftest import CONFIGS
 from tests.models.util import tjit
@@ -28,10 +29,39 @@ def test_paper_config_parameter_count():
     assert count_params(shapes) == TORCH_PARAMS - REDUNDANT_TORCH_BIASES  # 26,727,017
     assert torch_equivalent_count(shapes) == TORCH_PARAMS
     d = shapes["decoder"]
-    assert d["lstm_ipm"]["kernel"].shape == (147 + 1024 + 100 + 1024, 4096)
+    # torch's W_ih (1271 rows: visual 147, language 1024, action 100) and W_hh (1024): the
+    # language rows are their own matrix (DecoderCell.lang_gates), the rest one fused kernel.
+    assert d["lstm_ipm"]["kernel"].shape == (147 + 100 + 1024, 4096)
+    assert d["lang_gates_ipm"]["kernel"].shape == (1024, 4096)
     assert d["actor"]["kernel"].shape == (2295, 100)
     assert d["dyn_filters"]["heads"]["kernel"].shape == (1024, 3 * 512)
     assert shapes["class_out"]["kernel"].shape == (512, 119)
+
+
+def test_language_path_rule_and_old_layout_upgrade():
+    cfg = load_config(CONFIGS / "paper.py").model
+    D = 2 * cfg.dhid
+    # Training: 4*B*L < 2*D. Batch 4: instructions (50) and goal (10) projected; batch 16: goal only.
+    assert language_projected(cfg, True, 4, 50, D) and language_projected(cfg, True, 4, 10, D)
+    assert not language_projected(cfg, True, 16, 50, D) and language_projected(cfg, True, 16, 10, D)
+    assert language_projected(cfg, False, 1, 50, D)  # acting: B*L < D
+    assert not language_projected(cfg, True, 4, 50, D, "direct")
+    dropped = load_config(CONFIGS / "paper.py", ["model.input_dropout=0.1"]).model
+    assert not language_projected(dropped, True, 4, 50, D)  # only the direct path is exact
+    with pytest.raises(ValueError, match="input_dropout"):
+        language_projected(dropped, True, 4, 50, D, "projected")
+    # Parameters saved with W_ih's language rows inside the fused kernel load unchanged.
+    rng = np.random.default_rng(0)
+    new = {"decoder": {"lstm_apm": {"kernel": rng.normal(size=(147 + 100 + 1024, 8)),
+                                    "bias": np.zeros(8)},
+                       "lang_gates_apm": {"kernel": rng.normal(size=(1024, 8))}}}
+    k, w = new["decoder"]["lstm_apm"]["kernel"], new["decoder"]["lang_gates_apm"]["kernel"]
+    old = {"decoder": {"lstm_apm": {"kernel": np.concatenate([k[:147], w, k[147:]]),
+                                    "bias": np.zeros(8)}}}
+    up = upgrade_params(cfg, old)
+    np.testing.assert_array_equal(up["decoder"]["lstm_apm"]["kernel"], k)
+    np.testing.assert_array_equal(up["decoder"]["lang_gates_apm"]["kernel"], w)
+    assert upgrade_params(cfg, new) is new
 
 
 # Table 3 (a)-(h) of the paper: (FPP, OCL, DF); DA is a data switch. (c), (d) are (a), (b)

@@ -73,23 +73,29 @@ def test_adam_matches_torch_update_rule():
 
 
 def test_deferred_gradients_equal_plain_autodiff():
+    """Deferred == plain autodiff, and the decoder's two ways of reading the attended language
+    (projected tokens or the per-step matmul, `language_projected`) give the same numbers."""
     cfg = _cfg("model.vis_dropout=0.2", "model.hstate_dropout=0.2")
     model = build_model(cfg.model, VOCAB)
     batch = random_batch(3, B=2, T=5, Lg=3, Li=4, vocab_size=VOCAB, hw=3, C=8)
     rngs = {"dropout": jax.random.key(7)}
+    variants = [(path, deferred) for path in ("direct", "projected") for deferred in (False, True)]
 
     @tjit
-    def both(batch):
+    def all_variants(batch):
         params = init_params(model, batch, 0)
-        return (loss_and_grads(model, cfg, deferred_grads=False)(params, batch, rngs),
-                loss_and_grads(model, cfg, deferred_grads=True)(params, batch, rngs))
+        return [loss_and_grads(model.clone(lang_path=path), cfg, deferred_grads=deferred)(
+            params, batch, rngs) for path, deferred in variants]
 
-    ((l1, _), g1), ((l2, _), g2) = both(batch)
-    np.testing.assert_allclose(l1, l2, rtol=1e-6)
-    flat1, flat2 = jax.tree_util.tree_leaves_with_path(g1), jax.tree_util.tree_leaves(g2)
-    for (path, a), b in zip(flat1, flat2):
-        np.testing.assert_allclose(a, b, atol=1e-6 * max(1.0, float(np.abs(a).max())),
-                                   rtol=1e-4, err_msg=jax.tree_util.keystr(path))
+    results = all_variants(batch)
+    (l1, _), g1 = results[0]  # plain autodiff of the per-step matmul: the reference
+    flat1 = jax.tree_util.tree_leaves_with_path(g1)
+    for (path, deferred), ((l2, _), g2) in zip(variants[1:], results[1:]):
+        what = f"lang_path={path}, deferred={deferred}"
+        np.testing.assert_allclose(l1, l2, rtol=1e-6, err_msg=what)
+        for (key, a), b in zip(flat1, jax.tree_util.tree_leaves(g2)):
+            np.testing.assert_allclose(a, b, atol=1e-6 * max(1.0, float(np.abs(a).max())),
+                                       rtol=1e-4, err_msg=f"{what}: {jax.tree_util.keystr(key)}")
 
 
 def test_train_step_is_deterministic_and_advances(run):
@@ -114,13 +120,13 @@ def test_train_step_is_deterministic_and_advances(run):
 # then rerun this test, check that the change explains the difference, and paste the new
 # values (print them with `pytest tests/training/test_step.py -k regression -s`).
 REFERENCE = {
-    "loss": 7.195039749145508,
-    "loss_action": 2.3448452949523926,
-    "loss_class": 4.793265342712402,
-    "loss_subgoal": 0.21077421307563782,
-    "loss_progress": 0.07387111335992813,
-    "grad_norm": 3.623196840286255,
-    "param_abs_sum_after": 8951.734375,
+    "loss": 7.408663272857666,
+    "loss_action": 2.5679426193237305,
+    "loss_class": 4.785363674163818,
+    "loss_subgoal": 0.2067086547613144,
+    "loss_progress": 0.07007547467947006,
+    "grad_norm": 4.26099157333374,
+    "param_abs_sum_after": 8963.9755859375,
 }
 
 
