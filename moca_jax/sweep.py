@@ -478,8 +478,17 @@ def _group(units: list[Unit]) -> list[list[Unit]]:
     return list(groups.values())
 
 
-def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dict]:
-    """Run every group of units that is not finished; `jobs` > 1 uses spawned processes."""
+def execute(units: list[Unit], jobs: int = 1, progress: bool = True,
+            isolate: bool = True) -> list[dict]:
+    """Run every group of units that is not finished, each in a fresh spawned process
+    (`jobs` at a time), or all in this process with `isolate=False` (only with one job).
+
+    A fresh process per run is what keeps a long sweep alive: XLA's compiled code of every
+    run stays mapped in the process that compiled it, and after a few quick-config runs one
+    process exceeds the kernel's limit on memory mappings (vm.max_map_count, 65,530 by
+    default) and dies in the middle of a compile."""
+    if not isolate and jobs > 1:
+        raise SweepError("isolate=False (--in-process) runs one job at a time; drop --jobs")
     from tqdm import tqdm
 
     todo = [g for g in _group(units) if not all(u.trained and u.evaluated for u in g)]
@@ -501,7 +510,7 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dic
                     for grp in todo for u in grp]
     records: list[dict] = []
     bar = tqdm(total=len(todo), desc="sweep runs", unit="run", disable=not progress)
-    if jobs <= 1:
+    if not isolate:
         for g in todo:
             bar.set_postfix_str(f"{g[0].row.key} seed {g[0].seed}")
             records += execute_group(g, run_training, run_evaluation, run_segmenter)
@@ -512,7 +521,8 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True) -> list[dic
 
         # spawn, not fork: JAX's runtime threads do not survive a fork. The two functions are
         # passed (by reference) so that a worker runs the same ones as this process.
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
+                                    max_tasks_per_child=1) as pool:
             futures = {pool.submit(execute_group, g, run_training, run_evaluation, run_segmenter): g for g in todo}
             for fut in cf.as_completed(futures):
                 try:
@@ -733,6 +743,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rows", default="", help="comma-separated row keys to run (default: all rows)")
     parser.add_argument("--jobs", type=int, default=1,
                         help="runs in parallel processes (clamped to what free memory allows; default 1)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="run every run in this process instead of a fresh process per run "
+                             "(quicker to start; for a few small runs only: compiled code "
+                             "accumulates, and a long sweep exhausts the process's memory maps)")
     parser.add_argument("--job-mem-gb", type=float, default=3.0,
                         help="memory one parallel run is assumed to need, for clamping --jobs (default 3)")
     parser.add_argument("--out", default="", help="sweep folder for the table (default sweeps/<preset>-<config name>[-<hash of the --set "
@@ -789,7 +803,11 @@ def main(argv: list[str] | None = None) -> int:
     if jobs < args.jobs:
         print(f"note: --jobs {args.jobs} lowered to {jobs} (free memory / --job-mem-gb)", file=sys.stderr)
     cached = sum(1 for u in units if u.trained and u.evaluated)
-    records = [] if args.collect else execute(units, jobs=jobs, progress=not args.no_progress)
+    if args.in_process and jobs > 1:
+        print("error: --in-process runs one job at a time; drop --jobs", file=sys.stderr)
+        return 2
+    records = [] if args.collect else execute(units, jobs=jobs, progress=not args.no_progress,
+                                              isolate=not args.in_process)
     errors = {(r["train_key"], r["eval_key"]): r["error"] for r in records if "error" in r}
     summary_rows = summarise(preset, units, splits, errors)
     meta = {"preset": preset.name, "title": preset.title, "config": args.config,

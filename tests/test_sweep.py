@@ -112,7 +112,10 @@ def _calls(cache: Path, name: str) -> list[str]:
 
 def _run(tmp_path, *extra):
     cache, out = tmp_path / "cache", tmp_path / "out"
-    argv = ["--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress", *extra]
+    # In this process (monkeypatched fakes, quick); the --jobs test covers the spawned workers.
+    mode = [] if "--jobs" in extra else ["--in-process"]
+    argv = ["--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress", *mode,
+            *extra]
     return sweep.main(argv), cache, out
 
 
@@ -190,7 +193,10 @@ def test_parallel_jobs_match_serial(tmp_path, fakes):
     assert rc == serial_rc == 0
     calls = _calls(cache, "train_calls.log")
     assert len(calls) == 4
-    assert str(os.getpid()) not in {c.split()[1] for c in calls}, "runs did not go to worker processes"
+    pids = [c.split()[1] for c in calls]
+    assert str(os.getpid()) not in pids, "runs did not go to worker processes"
+    # One fresh process per run: compiled code never accumulates in a long-lived worker.
+    assert len(set(pids)) == len(pids), f"a worker process ran several runs: {pids}"
     serial = json.loads((serial_out / "sweep.json").read_text())["rows"]
     parallel = json.loads((out / "sweep.json").read_text())["rows"]
     assert [r["summary"] for r in parallel] == [r["summary"] for r in serial]
