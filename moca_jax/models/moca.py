@@ -27,6 +27,7 @@ import functools
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from moca_jax.config import ModelConfig
 from moca_jax.models.alfred_modules import MaskDecoder, VisualEncoder
@@ -346,7 +347,7 @@ def upgrade_params(cfg: ModelConfig, params):
         if nv <= 0:
             raise ValueError(f"decoder/lstm_{s}/kernel has {kernel.shape[0]} rows: neither the "
                              f"current layout nor the old one for dhid={cfg.dhid}, demb={A}")
-        xp = jnp if isinstance(kernel, jax.Array) else __import__("numpy")
+        xp = jnp if isinstance(kernel, jax.Array) else np
         moved[f"lstm_{s}"] = {**dec[f"lstm_{s}"],
                               "kernel": xp.concatenate([kernel[:nv], kernel[nv + D:]], axis=0)}
         moved[f"lang_gates_{s}"] = {"kernel": kernel[nv:nv + D]}
