@@ -493,13 +493,17 @@ def read_config_json(path: str | os.PathLike) -> Config:
     return from_dict(data)
 
 
+def stable_hash(obj: Any) -> str:
+    """A short hash of JSON-ready data that does not depend on key order, for caching."""
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:12]
+
+
 def config_hash(cfg: Config, *, sections: tuple[str, ...] | None = None) -> str:
     """A short stable hash of the resolved config (or some of its sections), for caching."""
     d = to_dict(cfg)
     if sections is not None:
         d = {k: d[k] for k in sections}
-    text = json.dumps(d, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:12]
+    return stable_hash(d)
 
 
 def describe_keys() -> str:

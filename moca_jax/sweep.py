@@ -20,7 +20,6 @@ the value alone), with the paper's figure beside each.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import os
@@ -31,7 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from moca_jax.config import Config, ConfigError, config_hash, load_config, save_config, to_dict
+from moca_jax.config import (Config, ConfigError, config_hash, load_config, save_config,
+                             stable_hash, to_dict)
 
 # Sections that determine a trained model (everything but evaluation).
 TRAIN_SECTIONS = ("data", "env", "model", "train", "perception")
@@ -252,21 +252,17 @@ class Unit:
 SEGMENTER_PREFIX = "segmenter_"
 
 
-def _hash(obj: Any) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:12]
-
-
 def train_hash(cfg: Config) -> str:
     """What determines a trained model: every section but `eval`, less the segmenter's keys."""
     d = {k: v for k, v in to_dict(cfg).items() if k in TRAIN_SECTIONS}
     d["perception"] = {k: v for k, v in d["perception"].items() if not k.startswith(SEGMENTER_PREFIX)}
-    return _hash(d)
+    return stable_hash(d)
 
 
 def eval_hash(cfg: Config) -> str:
     """What determines an evaluation of a trained model: `eval` and the segmenter's keys."""
     per = to_dict(cfg)["perception"]
-    return _hash({"eval": to_dict(cfg)["eval"],
+    return stable_hash({"eval": to_dict(cfg)["eval"],
                   "segmenter": {k: v for k, v in per.items() if k.startswith(SEGMENTER_PREFIX)}})
 
 
@@ -614,7 +610,8 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
 
 
 # Offline validation figures the trainer logs (metrics.jsonl; gold frames, the decoder feeding
-# back its own argmax as in training), read at the best_seen checkpoint: a finer signal than success when every row's success is at the floor.
+# back its own argmax as in training), read at the best_seen checkpoint: a finer signal than
+# success when every row's success is at the floor.
 OFFLINE = ("action_acc", "class_acc")
 
 
@@ -803,11 +800,12 @@ def main(argv: list[str] | None = None) -> int:
     if jobs < args.jobs:
         print(f"note: --jobs {args.jobs} lowered to {jobs} (free memory / --job-mem-gb)", file=sys.stderr)
     cached = sum(1 for u in units if u.trained and u.evaluated)
-    if args.in_process and jobs > 1:
-        print("error: --in-process runs one job at a time; drop --jobs", file=sys.stderr)
+    try:
+        records = [] if args.collect else execute(units, jobs=jobs, progress=not args.no_progress,
+                                                  isolate=not args.in_process)
+    except SweepError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
-    records = [] if args.collect else execute(units, jobs=jobs, progress=not args.no_progress,
-                                              isolate=not args.in_process)
     errors = {(r["train_key"], r["eval_key"]): r["error"] for r in records if "error" in r}
     summary_rows = summarise(preset, units, splits, errors)
     meta = {"preset": preset.name, "title": preset.title, "config": args.config,

@@ -337,13 +337,14 @@ def upgrade_params(cfg: ModelConfig, params):
     h]. Returns them in the current layout (the language rows moved to `lang_gates_<stream>`,
     the same numbers); current parameters are returned unchanged."""
     dec = params.get("decoder", {})
-    D, A = 2 * cfg.dhid, cfg.demb
+    D = H = 2 * cfg.dhid  # attended-language size, LSTM hidden size
+    A = cfg.demb
     moved = {}
     for s in stream_names(cfg):
         if f"lang_gates_{s}" in dec or f"lstm_{s}" not in dec:
             continue
         kernel = dec[f"lstm_{s}"]["kernel"]
-        nv = kernel.shape[0] - D - A - 2 * cfg.dhid
+        nv = kernel.shape[0] - D - A - H
         if nv <= 0:
             raise ValueError(f"decoder/lstm_{s}/kernel has {kernel.shape[0]} rows: neither the "
                              f"current layout nor the old one for dhid={cfg.dhid}, demb={A}")
