@@ -137,6 +137,27 @@ def language_batch(records: Sequence[dict], lang_buckets: Sequence[int] = (),
     return out
 
 
+def mask_targets(interact: np.ndarray, masks: np.ndarray) -> dict[str, np.ndarray]:
+    """The mask decoder's training targets (model.ocl=false), packed to the interaction steps.
+
+    ALFRED's mask loss counts only the interaction steps (about 1 in 7), so the model decodes
+    masks only there: `mask_steps` (B, K) lists each row's interaction steps in time order,
+    then index 0 as filler (row b's first `interact[b].sum()` entries are real), and `masks`
+    (B, K, S, S) holds their gold masks. K is the rows' largest count rounded up to a power of
+    two (at most T), so the shapes stay few. `interact` (B, T) bool; `masks` (B, T, S, S)."""
+    interact = np.asarray(interact, bool)
+    B, T = interact.shape
+    counts = interact.sum(1)
+    K = min(T, 1 << max(0, int(counts.max(initial=0)) - 1).bit_length())
+    steps = np.zeros((B, K), np.int32)
+    packed = np.zeros((B, K, *masks.shape[2:]), bool)
+    for b in range(B):
+        ts = np.flatnonzero(interact[b])
+        steps[b, :len(ts)] = ts
+        packed[b, :len(ts)] = masks[b, ts]
+    return {"mask_steps": steps, "masks": packed}
+
+
 class Collator:
     """`collate(samples, batch_size) -> batch`, the callable the training pipeline uses."""
 
@@ -202,6 +223,8 @@ class Collator:
                 for t, m in enumerate(num["mask"]):
                     if m is not None:
                         out["masks"][i, t] = self._mask(m, s.pp, t)
+        if self.mask_size:
+            out.update(mask_targets(out["interact"], out["masks"]))
         return out
 
     def _mask(self, m, source: Path, t: int) -> np.ndarray:
@@ -326,5 +349,5 @@ def describe_shapes(shapes: dict[BatchDims, int]) -> str:
 
 __all__ = [
     "Sample", "make_samples", "split_samples", "NOT_PERFECT", "bucket_length", "BatchDims",
-    "Collator", "Batches", "prefetch", "read_features", "describe_shapes", "language_batch",
+    "Collator", "mask_targets", "Batches", "prefetch", "read_features", "describe_shapes", "language_batch",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from moca_jax.alfred_spec import ACTION_VOCAB, INTERACT_ACTIONS
+from moca_jax.data.batching import mask_targets
 
 
 def random_batch(rng: np.random.Generator | int, *, B: int, T: int, Lg: int, Li: int,
@@ -45,5 +46,6 @@ def random_batch(rng: np.random.Generator | int, *, B: int, T: int, Lg: int, Li:
                  length=lengths.astype(np.int32), interact=interact, classes=classes,
                  subgoal=subgoal, progress=progress, sample_valid=np.ones(B, bool))
     if mask_size:
-        batch["masks"] = (rng.random((B, T, mask_size, mask_size)) < 0.2) & interact[:, :, None, None]
+        batch.update(mask_targets(interact, (rng.random((B, T, mask_size, mask_size)) < 0.2)
+                                  & interact[:, :, None, None]))
     return batch

@@ -277,7 +277,9 @@ class MOCA(nn.Module):
 
     # ------------------------------------------------------------------ heads (outside the scan)
 
-    def _heads(self, out):
+    def _heads(self, out, mask_steps=None):
+        """Per-step heads. `mask_steps` (B, K) (training, ocl=false): decode masks only at those
+        time steps (the interaction steps, `moca_jax.data.batching.mask_targets`)."""
         res = {"action_logits": out["action_logits"]}
         cont = out["cont_policy"]
         res["subgoal"] = jax.nn.sigmoid(self.subgoal_head(cont))[..., 0]
@@ -286,6 +288,8 @@ class MOCA(nn.Module):
             res["class_logits"] = self.class_out(nn.relu(self.class_hidden(out["h_perception"])))
         else:
             cp = out["cont_perception"]
+            if mask_steps is not None:
+                cp = jnp.take_along_axis(cp, jnp.asarray(mask_steps, jnp.int32)[..., None], axis=1)
             masks = self.mask_decoder(cp.reshape(-1, cp.shape[-1]))
             res["mask_logits"] = masks.reshape(cp.shape[:-1] + masks.shape[-2:])
         return res
@@ -311,7 +315,7 @@ class MOCA(nn.Module):
                        split_rngs={"params": False, "dropout": True},
                        in_axes=(1, nn.broadcast), out_axes=1)
         _, out = scan(self.cell, (enc["carry"], e0), (visual, gold, keep), enc["lang"])
-        return self._heads(out)
+        return self._heads(out, None if self.cfg.ocl else batch["mask_steps"])
 
     # ------------------------------------------------------------------ acting, one step
 

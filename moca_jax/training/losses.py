@@ -5,7 +5,7 @@
 - class (ocl): cross-entropy over the interaction steps only, mean over them;
 - subgoal, progress: MSE of the sigmoid outputs at real steps, mean over all B*T entries;
 - mask (ocl=false): ALFRED's weighted BCE (mean inside the gold mask + mean outside) over the
-  interaction steps.
+  interaction steps (the model decodes only those: `batch["mask_steps"]`, `masks` (B, K, S, S)).
 Filler rows (`sample_valid=False`) contribute nothing: they are masked out of every numerator
 and the B in B*T counts real rows only (so a filler-completed batch gives the loss MOCA's
 smaller last batch would). `model.mask_padding=True` divides by the number of real steps
@@ -67,11 +67,12 @@ def compute_losses(out, batch, cfg: Config):
         total = total + tc.class_loss_wt * terms["class"]
         hit = (jnp.argmax(out["class_logits"], -1) == classes).astype(jnp.float32)
         metrics["class_acc"] = _safe_div(jnp.sum(hit * interact), n_interact)
-    if "mask_logits" in out:
-        S = out["mask_logits"].shape[-1]
+    if "mask_logits" in out:  # (B, K, S, S) at `mask_steps`: row b's first n_b are real
+        S, K = out["mask_logits"].shape[-1], out["mask_logits"].shape[1]
+        real = (jnp.arange(K)[None, :] < jnp.sum(interact, 1)[:, None]).astype(jnp.float32)
         terms["mask"] = weighted_mask_bce(out["mask_logits"].reshape(-1, S, S),
                                           jnp.asarray(batch["masks"]).reshape(-1, S, S),
-                                          interact.reshape(-1))
+                                          real.reshape(-1))
         total = total + tc.mask_loss_wt * terms["mask"]
     hit = (jnp.argmax(out["action_logits"], -1) == actions).astype(jnp.float32)
     metrics["action_acc"] = _safe_div(jnp.sum(hit * steps), jnp.sum(steps))

@@ -21,7 +21,7 @@ from moca_jax.training.losses import compute_losses
 # The batch keys the model and the losses read (others, e.g. ids, stay on the host).
 BATCH_KEYS = ("goal", "goal_len", "instr", "instr_len", "goal_instr", "goal_instr_len", "frames",
               "actions", "length", "interact", "classes", "subgoal", "progress", "sample_valid",
-              "masks")
+              "masks", "mask_steps")
 
 
 @flax.struct.dataclass

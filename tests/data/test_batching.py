@@ -146,11 +146,28 @@ def test_variants_are_separate_samples(root, index):
 def test_gold_masks_are_resized(index):
     samples = bt.make_samples(index, ["orig"])[:2]
     batch = bt.Collator(mask_size=30, frame_size=300)(samples, 2)
-    assert batch["masks"].shape == (2, batch["actions"].shape[1], 30, 30) and batch["masks"].dtype == bool
-    assert np.array_equal(batch["masks"].any(axis=(2, 3)), batch["interact"])
+    counts = batch["interact"].sum(1)
+    K = batch["mask_steps"].shape[1]
+    assert K >= counts.max() and K < 2 * counts.max() and batch["masks"].shape == (2, K, 30, 30)
+    assert batch["masks"].dtype == bool
+    for b in range(2):  # each row's interaction steps in order, then filler entries
+        n = counts[b]
+        assert batch["mask_steps"][b, :n].tolist() == np.flatnonzero(batch["interact"][b]).tolist()
+        assert batch["masks"][b, :n].any(axis=(1, 2)).all() and not batch["masks"][b, n:].any()
     # synth masks cover pixels x 10..14, y 20..23 of 300: rows 2, column 1 at 1/10 scale.
-    t = int(np.flatnonzero(batch["interact"][0])[0])
-    assert set(zip(*np.nonzero(batch["masks"][0, t]))) == {(2, 1)}
+    assert set(zip(*np.nonzero(batch["masks"][0, 0]))) == {(2, 1)}
+
+
+def test_mask_targets_pack_the_interaction_steps():
+    interact = np.zeros((3, 10), bool)
+    interact[0, [2, 5, 7]] = True
+    interact[1, 9] = True
+    masks = np.random.default_rng(0).random((3, 10, 4, 4)) < 0.5
+    out = bt.mask_targets(interact, masks)
+    assert out["mask_steps"].tolist() == [[2, 5, 7, 0], [9, 0, 0, 0], [0, 0, 0, 0]]
+    assert np.array_equal(out["masks"][0, :3], masks[0, [2, 5, 7]]) and not out["masks"][0, 3].any()
+    assert bt.mask_targets(np.ones((1, 6), bool), masks[:1, :6])["mask_steps"].shape == (1, 6)
+    assert bt.mask_targets(np.zeros((2, 5), bool), masks[:2, :5])["mask_steps"].shape == (2, 1)
 
 
 def test_feature_errors_name_the_file(root, index):
@@ -196,7 +213,8 @@ def test_collator_from_config(index):
     collate = bt.Collator.from_config(cfg)
     batch = collate(bt.make_samples(index, ["orig"])[:2], 2)
     assert batch["actions"].shape == (2, 64) and batch["goal"].shape == (2, 64)
-    assert batch["masks"].shape == (2, 64, 20, 20)
+    K = batch["mask_steps"].shape[1]
+    assert batch["masks"].shape == (2, K, 20, 20) and K <= 64
     assert "masks" not in bt.Collator.from_config(Config())(bt.make_samples(index, ["orig"])[:1], 1)
 
 

@@ -102,3 +102,30 @@ def test_ablation_builds_and_trains(name):
     if cfg.model.ipm_lang == cfg.model.apm_lang == "none":
         # No language: the word embedding gets no gradient at all.
         assert float(np.abs(np.asarray(grads["emb_word"]["embedding"])).sum()) == 0.0
+
+
+def test_mask_loss_on_packed_interaction_steps_equals_every_step():
+    """ocl=false decodes masks only at `mask_steps`; the loss is the one over every step's
+    mask weighted by the interaction steps (ALFRED's formulation)."""
+    from moca_jax.training.losses import step_masks, weighted_mask_bce
+
+    cfg = load_config(CONFIGS / "tiny.py", ["model.ocl=false"])
+    model = build_model(cfg.model, 30, train=False)
+    T = 12
+    batch = random_batch(0, B=3, T=T, Lg=3, Li=4, vocab_size=30, hw=3, C=8,
+                         mask_size=cfg.model.mask_size)
+    _, interact, _ = step_masks(batch)
+    assert batch["mask_steps"].shape[1] == 8 and np.sum(interact, 1).tolist() == [3, 5, 8]
+    params = init_params(model, batch, 0)
+    (loss, metrics), _ = loss_and_grads(model, cfg)(params, batch, {})
+    # The same model decoding all T steps, against the unpacked gold masks.
+    every = dict(batch, mask_steps=np.tile(np.arange(T, dtype=np.int32), (3, 1)))
+    logits = np.asarray(model.apply({"params": params}, every)["mask_logits"])
+    S = cfg.model.mask_size
+    gold = np.zeros((3, T, S, S), bool)
+    for b in range(3):
+        n = int(np.sum(interact[b]))
+        gold[b, batch["mask_steps"][b, :n]] = batch["masks"][b, :n]
+    want = weighted_mask_bce(logits.reshape(-1, S, S), gold.reshape(-1, S, S),
+                             np.asarray(interact).reshape(-1))
+    np.testing.assert_allclose(float(metrics["loss_mask"]), float(want), rtol=1e-5)

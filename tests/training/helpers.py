@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from moca_jax.config import load_config
+from moca_jax.data.batching import mask_targets
 from moca_jax.pipeline import Prepared
 
 REPO = Path(__file__).resolve().parents[2]
@@ -78,6 +79,8 @@ def _collate(samples, batch_size: int, T: int, Lg: int = 6, Li: int = 10,
         if mask_size:
             out["masks"][i, :n, 2:5, 3:7] = s["interact"][:, None, None]
         out["sample_valid"][i] = True
+    if mask_size:
+        out.update(mask_targets(out["interact"], out["masks"]))
     return out
 
 
