@@ -115,6 +115,11 @@ class ModelConfig:
     teacher_forcing: bool = False  # MOCA: feed the model's own argmax, not the gold action
     mask_padding: bool = False  # MOCA's softmaxes do not mask padded tokens; True masks them
     torch_init: bool = True  # PyTorch's default initialisers (faithful) instead of Flax's
+    # --- speed ---
+    # Operands of the recurrent matmuls (decoder step, encoders' h @ W_hh) and of their weight
+    # gradients: 'float32' (faithful) or 'bfloat16' (rounded operands, float32 sums, float32
+    # parameters and optimiser; a named departure, several times faster on bf16-capable CPUs).
+    matmul_dtype: str = "float32"
     # Mask decoder output size when ocl=False (ALFRED: 300).
     mask_size: int = 300
 
@@ -408,7 +413,13 @@ _CHOICES = {
     "eval.tie_break": ("first", "area"),
     "eval.oe_feed": ("predicted", "executed"),
     "eval.subgoal_oe_feed": ("predicted", "executed"),
+    "model.matmul_dtype": ("float32", "bfloat16"),
 }
+
+# Keys added after runs were first cached, with the value that computes what the code did
+# before they existed: at that value `config_hash` leaves them out, so cache keys made earlier
+# (the sweep's runs) still match. A new key that changes no earlier computation goes here.
+LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32"}
 
 
 def validate(cfg: Config) -> None:
@@ -498,9 +509,19 @@ def stable_hash(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:12]
 
 
+def identity_dict(cfg: Config) -> dict[str, Any]:
+    """`to_dict(cfg)` less the `LATER_KEYS` at their earlier value: what identifies a run."""
+    d = to_dict(cfg)
+    for key, earlier in LATER_KEYS.items():
+        section, name = key.split(".")
+        if d[section][name] == earlier:
+            del d[section][name]
+    return d
+
+
 def config_hash(cfg: Config, *, sections: tuple[str, ...] | None = None) -> str:
     """A short stable hash of the resolved config (or some of its sections), for caching."""
-    d = to_dict(cfg)
+    d = identity_dict(cfg)
     if sections is not None:
         d = {k: d[k] for k in sections}
     return stable_hash(d)
@@ -520,7 +541,7 @@ def describe_keys() -> str:
 __all__ = [
     "Config", "ConfigError", "DataConfig", "EnvConfig", "ModelConfig", "TrainConfig",
     "PerceptionConfig", "EvalConfig", "load_config", "apply_overrides", "set_value", "validate",
-    "to_dict", "from_dict", "save_config", "read_config_json", "config_hash", "valid_keys",
+    "to_dict", "identity_dict", "LATER_KEYS", "from_dict", "save_config", "read_config_json", "config_hash", "valid_keys",
     "describe_keys",
 ]
 

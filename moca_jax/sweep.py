@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from moca_jax.config import (Config, ConfigError, config_hash, load_config, save_config,
-                             stable_hash, to_dict)
+from moca_jax.config import (Config, ConfigError, config_hash, identity_dict, load_config,
+                             save_config, stable_hash, to_dict)
 
 # Sections that determine a trained model (everything but evaluation).
 TRAIN_SECTIONS = ("data", "env", "model", "train", "perception")
@@ -254,7 +254,7 @@ SEGMENTER_PREFIX = "segmenter_"
 
 def train_hash(cfg: Config) -> str:
     """What determines a trained model: every section but `eval`, less the segmenter's keys."""
-    d = {k: v for k, v in to_dict(cfg).items() if k in TRAIN_SECTIONS}
+    d = {k: v for k, v in identity_dict(cfg).items() if k in TRAIN_SECTIONS}
     d["perception"] = {k: v for k, v in d["perception"].items() if not k.startswith(SEGMENTER_PREFIX)}
     return stable_hash(d)
 

@@ -2,8 +2,9 @@ import json
 
 import pytest
 
-from moca_jax.config import (Config, ConfigError, apply_overrides, config_hash, from_dict,
-                             load_config, read_config_json, save_config, to_dict)
+from moca_jax.config import (LATER_KEYS, Config, ConfigError, apply_overrides, config_hash,
+                             from_dict, load_config, read_config_json, save_config, stable_hash,
+                             to_dict)
 from tests.conftest import CONFIGS
 
 
@@ -57,6 +58,20 @@ def test_json_round_trip_and_hash(tmp_path):
     assert back == cfg and config_hash(back) == config_hash(cfg)
     assert config_hash(cfg) != config_hash(Config())
     assert from_dict(json.loads(json.dumps(to_dict(cfg)))) == cfg
+
+
+def test_keys_added_later_keep_earlier_hashes():
+    """A key added after runs were cached leaves the hash as it was at its earlier value, and
+    changes it at any other: runs cached before the key existed are still found."""
+    cfg = Config()
+    earlier = to_dict(cfg)
+    for key in LATER_KEYS:
+        section, name = key.split(".")
+        del earlier[section][name]
+    assert config_hash(cfg) == stable_hash(earlier)
+    assert config_hash(apply_overrides(cfg, ["model.matmul_dtype=bfloat16"])) != config_hash(cfg)
+    with pytest.raises(ConfigError, match="expected one of float32, bfloat16"):
+        apply_overrides(cfg, ["model.matmul_dtype=float16"])
 
 
 def test_bad_config_files(tmp_path):

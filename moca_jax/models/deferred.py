@@ -46,13 +46,15 @@ def value_and_grad(model, loss_of_outputs: Callable[[dict], tuple[jax.Array, Any
 
         (loss, (aux, inputs)), (grads, tap_grads) = jax.value_and_grad(
             loss_fn, argnums=(0, 1), has_aux=True)(params, taps)
-        return (loss, aux), add_deferred(grads, tap_grads, inputs)
+        return (loss, aux), add_deferred(grads, tap_grads, inputs,
+                                         getattr(model, "recurrent_matmul_dtype", "float32"))
 
     return fn
 
 
-def add_deferred(grads, tap_grads, tap_inputs):
-    """grads[path/kernel] += x^T dy for every tapped matmul `path/kernel_tap`."""
+def add_deferred(grads, tap_grads, tap_inputs, matmul_dtype: str = "float32"):
+    """grads[path/kernel] += x^T dy for every tapped matmul `path/kernel_tap` (operands in
+    `matmul_dtype`, sums in float32, as `layers.matmul`)."""
     flat = flatten_dict(unfreeze(grads))
     flat_dy = flatten_dict(unfreeze(tap_grads))
     flat_x = flatten_dict(unfreeze(tap_inputs))
@@ -60,6 +62,8 @@ def add_deferred(grads, tap_grads, tap_inputs):
         x = flat_x[path]
         x = x[0] if isinstance(x, tuple) else x  # sow keeps a tuple of values
         kernel_path = path[:-1] + (path[-1][: -len(TAP_SUFFIX)],)
-        dw = jnp.einsum("ni,nj->ij", x.reshape(-1, x.shape[-1]), dy.reshape(-1, dy.shape[-1]))
+        dw = jnp.einsum("ni,nj->ij", x.reshape(-1, x.shape[-1]).astype(matmul_dtype),
+                        dy.reshape(-1, dy.shape[-1]).astype(matmul_dtype),
+                        preferred_element_type=jnp.float32)
         flat[kernel_path] = flat[kernel_path] + dw.astype(flat[kernel_path].dtype)
     return unflatten_dict(flat)

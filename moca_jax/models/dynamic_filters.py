@@ -40,6 +40,7 @@ class DynamicFilters(nn.Module):
     kernel: int = 1
     torch_init: bool = True
     deferred: bool = False
+    matmul_dtype: str = "float32"  # operands of the heads' matmul (layers.matmul)
 
     @nn.compact
     def __call__(self, frames_BhwC, lang_SBD):
@@ -49,7 +50,8 @@ class DynamicFilters(nn.Module):
         lead = lang_SBD.shape[:-2]
         k, N = self.kernel, self.n_df
         # MOCA's n_df heads Linear(2*dhid -> C) fused into one Dense (same init, same count).
-        raw = Linear(N * k * k * C, self.torch_init, deferred=self.deferred, name="heads")(lang_SBD)
+        raw = Linear(N * k * k * C, self.torch_init, deferred=self.deferred,
+                     matmul_dtype=self.matmul_dtype, name="heads")(lang_SBD)
         filt = jnp.tanh(raw.reshape(lead + (B, N, k * k * C)))
         # F.normalize(p=2, eps=1e-12): x / max(||x||, eps).
         norm = jnp.sqrt(jnp.sum(filt * filt, axis=-1, keepdims=True))

@@ -22,6 +22,7 @@ class LanguageEncoder(nn.Module):
     torch_init: bool = True
     mask_padding: bool = False
     deferred: bool = False  # defer W_hh's gradient to after the scan (moca_jax.models.deferred)
+    matmul_dtype: str = "float32"  # operands of h @ W_hh (layers.matmul)
 
     @nn.compact
     def __call__(self, emb_BLE, lengths_B):
@@ -31,7 +32,8 @@ class LanguageEncoder(nn.Module):
         for name, reverse in (("fwd", False), ("bwd", True)):
             # All tokens' input projections in one matmul; only h @ W_hh runs inside the scan.
             z = InputProjection(self.dhid, self.torch_init, name=f"{name}_in")(emb_BLE)
-            cell = RecurrentCell(self.dhid, self.torch_init, self.deferred, name=f"{name}_hh")
+            cell = RecurrentCell(self.dhid, self.torch_init, self.deferred, self.matmul_dtype,
+                                 name=f"{name}_hh")
             rnn = nn.RNN(cell, reverse=reverse, keep_order=True, name=name,
                          variable_axes={"taps": 0, "tap_inputs": 0})
             outs.append(rnn(z, seq_lengths=lengths_B))

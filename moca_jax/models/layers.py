@@ -35,9 +35,24 @@ def torch_summed_biases(bound: float):
     return init
 
 
+MATMUL_DTYPES = ("float32", "bfloat16")
+
+
+def matmul(x: jax.Array, kernel: jax.Array, dtype: str = "float32") -> jax.Array:
+    """x @ kernel with operands in `dtype` and float32 products (model.matmul_dtype).
+
+    'bfloat16' rounds both operands to bfloat16 (8-bit mantissa) and accumulates in float32:
+    the host's bfloat16 dot units run it ~3x faster than float32 at the decoder's shapes."""
+    if dtype == "float32":
+        return x @ kernel
+    if dtype not in MATMUL_DTYPES:
+        raise ValueError(f"model.matmul_dtype must be one of {MATMUL_DTYPES}, got {dtype!r}")
+    return jnp.dot(x.astype(dtype), kernel.astype(dtype), preferred_element_type=jnp.float32)
+
+
 def deferred_matmul(module: nn.Module, x: jax.Array, kernel: jax.Array, deferred: bool,
-                    name: str = "kernel") -> jax.Array:
-    """x @ kernel; with `deferred`, the kernel's gradient is left to the caller (see
+                    name: str = "kernel", dtype: str = "float32") -> jax.Array:
+    """x @ kernel (`matmul`); with `deferred`, the kernel's gradient is left to the caller (see
     `moca_jax.models.deferred`): the matmul sees stop_gradient(kernel), its input is sown into
     'tap_inputs' and its output gets a zero 'taps' perturbation whose gradient is d loss/d y.
 
@@ -45,30 +60,36 @@ def deferred_matmul(module: nn.Module, x: jax.Array, kernel: jax.Array, deferred
     and writing the whole kernel) into one (T*B)-row matmul after the scan.
     """
     if not deferred:
-        return x @ kernel
+        return matmul(x, kernel, dtype)
     module.sow("tap_inputs", name + "_tap", x)
-    y = _matmul_transposed_vjp(x, jax.lax.stop_gradient(kernel))
+    kernel = jax.lax.stop_gradient(kernel)
+    if dtype == "float32":
+        y = _matmul_transposed_vjp(x, kernel)
+    else:  # the rounded kernel is loop-invariant: XLA casts (and transposes) it once per step
+        y = _matmul_transposed_vjp(x.astype(dtype), kernel.astype(dtype))
     return module.perturb(name + "_tap", y, collection="taps")
 
 
 @jax.custom_vjp
 def _matmul_transposed_vjp(x: jax.Array, kernel: jax.Array) -> jax.Array:
-    """x @ kernel whose backward reads a row-major copy of kernel.T, for the input gradient only.
+    """x @ kernel (float32 products) whose backward reads a row-major copy of kernel.T, for the
+    input gradient only (in the operands' dtype, as x).
 
     Autodiff's dx = dy @ kernel.T reads the kernel against its layout, ~1.4x slower on a CPU
     at the decoder's shapes. Inside a scan the copy depends only on the (broadcast) kernel, so
     JAX hoists it out of the loop as a loop-invariant residual: one transpose per train step.
     The kernel gets no gradient here (deferred_matmul computes it after the scan).
     """
-    return x @ kernel
+    return jnp.dot(x, kernel, preferred_element_type=jnp.float32)
 
 
 def _matmul_transposed_fwd(x, kernel):
-    return x @ kernel, kernel.T
+    return _matmul_transposed_vjp(x, kernel), kernel.T
 
 
 def _matmul_transposed_bwd(kernel_t, dy):
-    return dy @ kernel_t, None
+    dx = jnp.dot(dy.astype(kernel_t.dtype), kernel_t, preferred_element_type=jnp.float32)
+    return dx.astype(kernel_t.dtype), None
 
 
 _matmul_transposed_vjp.defvjp(_matmul_transposed_fwd, _matmul_transposed_bwd)
@@ -97,6 +118,7 @@ class Linear(nn.Module):
     torch_init: bool = True
     use_bias: bool = True
     deferred: bool = False  # see deferred_matmul
+    matmul_dtype: str = "float32"  # see matmul
 
     @nn.compact
     def __call__(self, x, deferred: bool | None = None):
@@ -109,7 +131,8 @@ class Linear(nn.Module):
         else:
             k_init, b_init = nn.initializers.lecun_normal(), nn.initializers.zeros
         kernel = self.param("kernel", k_init, (fan_in, self.features))
-        y = deferred_matmul(self, x, kernel, self.deferred if deferred is None else deferred)
+        y = deferred_matmul(self, x, kernel, self.deferred if deferred is None else deferred,
+                            dtype=self.matmul_dtype)
         if self.use_bias:
             y = y + self.param("bias", b_init, (self.features,))
         return y
@@ -167,6 +190,7 @@ class FusedLSTMCell(nn.Module):
     hidden: int
     torch_init: bool = True
     deferred: bool = False  # see deferred_matmul
+    matmul_dtype: str = "float32"  # see matmul
 
     @nn.compact
     def __call__(self, carry, x, z_extra=None):
@@ -179,7 +203,8 @@ class FusedLSTMCell(nn.Module):
             k_init, b_init = nn.initializers.lecun_normal(), nn.initializers.zeros
         kernel = self.param("kernel", k_init, (fan, 4 * self.hidden))
         bias = self.param("bias", b_init, (4 * self.hidden,))
-        z = deferred_matmul(self, jnp.concatenate([x, h], axis=-1), kernel, self.deferred) + bias
+        z = deferred_matmul(self, jnp.concatenate([x, h], axis=-1), kernel, self.deferred,
+                            dtype=self.matmul_dtype) + bias
         if z_extra is not None:
             z = z + z_extra
         return lstm_gates(z, c)
@@ -195,6 +220,7 @@ class RecurrentCell(nn.RNNCellBase):
     hidden: int
     torch_init: bool = True
     deferred: bool = False  # see deferred_matmul
+    matmul_dtype: str = "float32"  # see matmul
 
     @nn.compact
     def __call__(self, carry, z_x):
@@ -204,7 +230,8 @@ class RecurrentCell(nn.RNNCellBase):
         else:
             k_init = nn.initializers.orthogonal()
         w_hh = self.param("recurrent_kernel", k_init, (self.hidden, 4 * self.hidden))
-        z_h = deferred_matmul(self, h, w_hh, self.deferred, name="recurrent_kernel")
+        z_h = deferred_matmul(self, h, w_hh, self.deferred, name="recurrent_kernel",
+                              dtype=self.matmul_dtype)
         h, c = lstm_gates(z_x + z_h, c)
         return (h, c), h
 

@@ -17,7 +17,8 @@ attention-weighted sum of projected tokens equals the projection of the attended
 Ablations (see `moca_jax.config.ModelConfig`): `fpp=false` one stream over goal_instr that
 predicts both action and class; `ocl=false` ALFRED's mask decoder instead of the class head;
 `df=false` ALFRED's visual encoder and concatenation instead of dynamic filters; `use_vision`,
-`ipm_lang`, `apm_lang`; `teacher_forcing`, `mask_padding`, `torch_init`.
+`ipm_lang`, `apm_lang`; `teacher_forcing`, `mask_padding`, `torch_init`; speed:
+`matmul_dtype` (bfloat16 operands for the recurrent matmuls in training).
 """
 
 from __future__ import annotations
@@ -94,6 +95,13 @@ def language_projected(cfg: ModelConfig, train: bool, B: int, L: int, D: int,
     return (4 * B * L < 2 * D) if train else (B * L < D)
 
 
+def matmul_dtype(cfg: ModelConfig, train: bool) -> str:
+    """The recurrent matmuls' operand dtype: `model.matmul_dtype` in training; float32 when
+    acting or evaluating, where a CPU's bfloat16 dots are slower at a batch of one or two
+    (the parameters are float32 either way, so a trained model loads unchanged)."""
+    return cfg.matmul_dtype if train else "float32"
+
+
 class DecoderCell(nn.Module):
     """One decoder step of every stream plus the tied action embedding and `go`."""
 
@@ -105,23 +113,24 @@ class DecoderCell(nn.Module):
     def setup(self):
         c = self.cfg
         ti, dfr = c.torch_init, self.deferred
+        md = matmul_dtype(c, self.train)
         self.streams = stream_names(c)
         self.action_emb = embed(c.n_actions, c.demb, ti, name="action_emb")
         self.go = self.param("go", torch_uniform(0.1), (c.demb,))
         # One ScaledDotAttn query projection and one DynamicConvLayer, shared by the streams.
-        self.attn_query = Linear(c.attn_dim, ti, deferred=dfr, name="attn_query")
+        self.attn_query = Linear(c.attn_dim, ti, deferred=dfr, matmul_dtype=md, name="attn_query")
         if c.df:
             self.dyn_filters = DynamicFilters(c.n_df, c.df_kernel, ti, deferred=dfr,
-                                              name="dyn_filters")
-        self.lstm = {s: FusedLSTMCell(2 * c.dhid, ti, deferred=dfr, name=f"lstm_{s}")
+                                              matmul_dtype=md, name="dyn_filters")
+        self.lstm = {s: FusedLSTMCell(2 * c.dhid, ti, deferred=dfr, matmul_dtype=md, name=f"lstm_{s}")
                      for s in self.streams}
         # The rows of each LSTM's W_ih that read the attended language, as their own matrix
         # (no bias: the cell's is the one). Its fan-in 2*dhid equals the cell's hidden size, so
         # torch's LSTMCell init bound 1/sqrt(hidden) is Linear's 1/sqrt(fan_in).
         self.lang_gates = {s: Linear(4 * 2 * c.dhid, ti, use_bias=False, deferred=dfr,
-                                     name=f"lang_gates_{s}")
+                                     matmul_dtype=md, name=f"lang_gates_{s}")
                            for s in self.streams}
-        self.actor = Linear(c.demb, ti, deferred=dfr, name="actor")
+        self.actor = Linear(c.demb, ti, deferred=dfr, matmul_dtype=md, name="actor")
         self.input_drop = nn.Dropout(c.input_dropout)
         self.hstate_drop = nn.Dropout(c.hstate_dropout)
         self.actor_drop = nn.Dropout(c.actor_dropout)
@@ -219,13 +228,18 @@ class MOCA(nn.Module):
     # either way: 'auto' (the cheaper), 'projected' or 'direct'.
     lang_path: str = "auto"
 
+    @property
+    def recurrent_matmul_dtype(self) -> str:
+        """Operand dtype of the in-scan matmuls and their deferred weight gradients."""
+        return matmul_dtype(self.cfg, self.train)
+
     def setup(self):
         c = self.cfg
         ti = c.torch_init
         self.streams = stream_names(c)
         self.emb_word = embed(self.vocab_size, c.demb, ti, name="emb_word")
         self.encoders = {s: LanguageEncoder(c.dhid, ti, c.mask_padding, self.deferred_grads,
-                                            name=f"enc_{s}")
+                                            self.recurrent_matmul_dtype, name=f"enc_{s}")
                          for s in self.streams}
         self.attn_key = Linear(c.attn_dim, ti, name="attn_key")  # shared by the streams
         self.cell = DecoderCell(c, self.train, self.deferred_grads, self.lang_path, name="decoder")
