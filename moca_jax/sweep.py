@@ -754,7 +754,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--collect", action="store_true",
                         help="compute nothing: print and write the table from the runs already cached "
                              "(e.g. while the sweep still runs in another process)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bars (neither the sweep's nor its runs')")
     return parser
 
 
@@ -796,6 +797,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     t0 = time.time()
+    if args.no_progress:  # also the runs' own training/evaluation bars, in every worker process
+        os.environ["TQDM_DISABLE"] = "1"
     jobs = allowed_jobs(args.jobs, args.job_mem_gb)
     if jobs < args.jobs:
         print(f"note: --jobs {args.jobs} lowered to {jobs} (free memory / --job-mem-gb)", file=sys.stderr)
