@@ -284,7 +284,7 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
     """`--preset table3 --seeds 1 --config configs/tiny.py`, for real, in a subprocess.
 
     All 8 rows, trained for 2 steps and evaluated on 1 episode per split, in a data folder of
-    its own (about 1.5 min on 2 idle cores: configs/tiny.py compiles each model once)."""
+    its own, two runs at a time (configs/tiny.py compiles each model once per run)."""
     import subprocess
     import sys
 
@@ -296,7 +296,7 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
            "--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress",
            "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
            "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10",
-           "--set", f"data.root={tmp_path / 'data'}"]
+           "--set", f"data.root={tmp_path / 'data'}", "--jobs", "2"]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = json.loads((out / "sweep.json").read_text())

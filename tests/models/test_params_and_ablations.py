@@ -107,7 +107,7 @@ def test_ablation_builds_and_trains(name):
 def test_mask_loss_on_packed_interaction_steps_equals_every_step():
     """ocl=false decodes masks only at `mask_steps`; the loss is the one over every step's
     mask weighted by the interaction steps (ALFRED's formulation)."""
-    from moca_jax.training.losses import step_masks, weighted_mask_bce
+    from moca_jax.training.losses import compute_losses, step_masks, weighted_mask_bce
 
     cfg = load_config(CONFIGS / "tiny.py", ["model.ocl=false"])
     model = build_model(cfg.model, 30, train=False)
@@ -117,10 +117,11 @@ def test_mask_loss_on_packed_interaction_steps_equals_every_step():
     _, interact, _ = step_masks(batch)
     assert batch["mask_steps"].shape[1] == 8 and np.sum(interact, 1).tolist() == [3, 5, 8]
     params = init_params(model, batch, 0)
-    (loss, metrics), _ = loss_and_grads(model, cfg)(params, batch, {})
+    apply = tjit(lambda p, b: model.apply({"params": p}, b))
+    _, metrics = compute_losses(apply(params, batch), batch, cfg)
     # The same model decoding all T steps, against the unpacked gold masks.
     every = dict(batch, mask_steps=np.tile(np.arange(T, dtype=np.int32), (3, 1)))
-    logits = np.asarray(model.apply({"params": params}, every)["mask_logits"])
+    logits = np.asarray(apply(params, every)["mask_logits"])
     S = cfg.model.mask_size
     gold = np.zeros((3, T, S, S), bool)
     for b in range(3):
@@ -142,7 +143,8 @@ def test_bfloat16_matmuls_train_close_to_float32_and_act_in_float32():
         params = init_params(model, batch, 0)
         (loss, _), grads = tjit(lambda p, b: loss_and_grads(model, cfg)(
             p, b, {"dropout": jax.random.key(0)}))(params, batch)
-        acting = build_model(cfg.model, 30, train=False).apply({"params": params}, batch)
+        acting = build_model(cfg.model, 30, train=False)
+        acting = tjit(lambda p, b: acting.apply({"params": p}, b))(params, batch)
         results[dt] = float(loss), jax.tree_util.tree_leaves(grads), acting["action_logits"]
     (l32, g32, a32), (l16, g16, a16) = results["float32"], results["bfloat16"]
     assert l16 != l32 and abs(l16 - l32) < 1e-3 * abs(l32)
