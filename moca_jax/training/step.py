@@ -55,10 +55,14 @@ def make_optimizer(train_cfg: TrainConfig, steps_per_epoch: int) -> optax.Gradie
 
 
 def init_params(model, batch, seed: int):
-    """Initialise the model's parameters from a (shape-only is fine) batch."""
+    """Initialise the model's parameters from a (shape-only is fine) batch.
+
+    Jitted: only the parameters are kept, so XLA drops the forward pass that `init` traces
+    (run eagerly, its time scan alone took ~20 s for the tiny test model)."""
     keys = jax.random.split(jax.random.key(seed))
     batch = {k: v for k, v in batch.items() if k in BATCH_KEYS}
-    return model.init({"params": keys[0], "dropout": keys[1]}, batch)["params"]
+    init = jax.jit(lambda k0, k1, b: model.init({"params": k0, "dropout": k1}, b)["params"])
+    return init(keys[0], keys[1], batch)
 
 
 def make_train_step(model, tx: optax.GradientTransformation, cfg: Config, *,

@@ -134,20 +134,20 @@ def test_mask_loss_on_packed_interaction_steps_equals_every_step():
 
 def test_bfloat16_matmuls_train_close_to_float32_and_act_in_float32():
     """model.matmul_dtype=bfloat16 rounds the recurrent matmuls' operands in training only: the
-    loss and gradients stay close to float32's; acting computes exactly what float32 does."""
+    loss and gradients stay close to float32's; acting is float32's very program."""
     batch = random_batch(1, B=2, T=5, Lg=3, Li=4, vocab_size=30, hw=3, C=8)
-    results = {}
+    params, results, acting = None, {}, {}
     for dt in ("float32", "bfloat16"):
         cfg = load_config(CONFIGS / "tiny.py", [f"model.matmul_dtype={dt}"])
         model = build_model(cfg.model, 30, train=True)
-        params = init_params(model, batch, 0)
+        params = params if params is not None else init_params(model, batch, 0)
         (loss, _), grads = tjit(lambda p, b: loss_and_grads(model, cfg)(
             p, b, {"dropout": jax.random.key(0)}))(params, batch)
-        acting = build_model(cfg.model, 30, train=False)
-        acting = tjit(lambda p, b: acting.apply({"params": p}, b))(params, batch)
-        results[dt] = float(loss), jax.tree_util.tree_leaves(grads), acting["action_logits"]
-    (l32, g32, a32), (l16, g16, a16) = results["float32"], results["bfloat16"]
+        results[dt] = float(loss), jax.tree_util.tree_leaves(grads)
+        agent = build_model(cfg.model, 30, train=False)
+        acting[dt] = jax.jit(lambda p, b: agent.apply({"params": p}, b)).lower(params, batch).as_text()
+    (l32, g32), (l16, g16) = results["float32"], results["bfloat16"]
     assert l16 != l32 and abs(l16 - l32) < 1e-3 * abs(l32)
     err = sum(float(np.sum((np.asarray(a) - np.asarray(b)) ** 2)) for a, b in zip(g32, g16))
     assert 0 < err ** 0.5 < 1e-2 * sum(float(np.sum(np.asarray(a) ** 2)) for a in g32) ** 0.5
-    np.testing.assert_array_equal(np.asarray(a16), np.asarray(a32))
+    assert acting["bfloat16"] == acting["float32"] and "bf16" not in acting["float32"]
