@@ -311,27 +311,36 @@ def _write_text(path: Path, text: str) -> None:
 
 
 # The two library calls a sweep drives; tests replace them with stand-ins.
+# `--no-progress` sets this to "0"; the worker processes inherit it with the environment.
+PROGRESS_ENV = "MOCA_SWEEP_PROGRESS"
+
+
+def _progress() -> bool:
+    """Whether the runs show their own progress bars (training, evaluation, data)."""
+    return os.environ.get(PROGRESS_ENV, "1") != "0"
+
+
 def run_training(cfg: Config, run_dir: Path) -> Path:
     from moca_jax.training.loop import train
-    return Path(train(cfg, run_dir=run_dir))
+    return Path(train(cfg, run_dir=run_dir, progress=_progress()))
 
 
 def run_evaluation(cfg: Config, run_dir: Path, out_dir: Path) -> dict:
     from moca_jax.evaluation.runner import evaluate
     return evaluate(cfg, run_dir=run_dir, agent="model", data_root=cfg.data.root,
-                    splits=list(cfg.data.valid_splits), out_dir=out_dir)
+                    splits=list(cfg.data.valid_splits), out_dir=out_dir, progress=_progress())
 
 
 def run_prepare(cfg: Config) -> None:
     """Build the dataset and features shared by all rows (before any training starts)."""
     from moca_jax.pipeline import prepare
-    prepare(cfg)
+    prepare(cfg, progress=_progress())
 
 
 def run_segmenter(cfg: Config) -> None:
     """Make the learned instance segmenter the evaluations share (a no-op once it exists)."""
     from moca_jax.perception.pretrain import ensure_segmenter
-    ensure_segmenter(cfg)
+    ensure_segmenter(cfg, progress=_progress())
 
 
 def _segmenter_once(cfg: Config, lock_dir: Path, fn: Callable) -> None:
@@ -797,18 +806,24 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     t0 = time.time()
-    if args.no_progress:  # also the runs' own training/evaluation bars, in every worker process
-        os.environ["TQDM_DISABLE"] = "1"
     jobs = allowed_jobs(args.jobs, args.job_mem_gb)
     if jobs < args.jobs:
         print(f"note: --jobs {args.jobs} lowered to {jobs} (free memory / --job-mem-gb)", file=sys.stderr)
     cached = sum(1 for u in units if u.trained and u.evaluated)
+    earlier = os.environ.get(PROGRESS_ENV)
+    if args.no_progress:  # also the runs' own bars, in this and every worker process
+        os.environ[PROGRESS_ENV] = "0"
     try:
         records = [] if args.collect else execute(units, jobs=jobs, progress=not args.no_progress,
                                                   isolate=not args.in_process)
     except SweepError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    finally:
+        if earlier is None:
+            os.environ.pop(PROGRESS_ENV, None)
+        else:
+            os.environ[PROGRESS_ENV] = earlier
     errors = {(r["train_key"], r["eval_key"]): r["error"] for r in records if "error" in r}
     summary_rows = summarise(preset, units, splits, errors)
     meta = {"preset": preset.name, "title": preset.title, "config": args.config,

@@ -105,6 +105,20 @@ def fakes(monkeypatch):
     monkeypatch.setattr(sweep, "run_segmenter", fake_segmenter)
 
 
+def test_no_progress_reaches_the_runs_and_is_undone(tmp_path, fakes, monkeypatch):
+    seen = []
+
+    def train(cfg, run_dir):
+        seen.append(sweep._progress())
+        return fake_train(cfg, run_dir)
+
+    monkeypatch.setattr(sweep, "run_training", train)
+    monkeypatch.delenv(sweep.PROGRESS_ENV, raising=False)
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--seeds", "1")  # _run passes --no-progress
+    assert rc == 0 and seen == [False]
+    assert sweep.PROGRESS_ENV not in os.environ and sweep._progress()
+
+
 def _calls(cache: Path, name: str) -> list[str]:
     path = cache / name
     return path.read_text().split("\n")[:-1] if path.exists() else []
@@ -297,7 +311,11 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
            "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
            "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10",
            "--set", f"data.root={tmp_path / 'data'}", "--jobs", "2"]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
+    # XLA's cheapest backend optimisation, as the model tests' `tjit`: the same computation,
+    # compiled faster (the runs here are compile-bound).
+    flags = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800,
+                          env={**os.environ, "XLA_FLAGS": flags})
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = json.loads((out / "sweep.json").read_text())
     ran = list("abcdefgh")
