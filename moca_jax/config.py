@@ -541,7 +541,7 @@ def describe_keys() -> str:
 __all__ = [
     "Config", "ConfigError", "DataConfig", "EnvConfig", "ModelConfig", "TrainConfig",
     "PerceptionConfig", "EvalConfig", "load_config", "apply_overrides", "set_value", "validate",
-    "to_dict", "identity_dict", "LATER_KEYS", "from_dict", "save_config", "read_config_json", "config_hash", "valid_keys",
-    "describe_keys",
+    "to_dict", "identity_dict", "LATER_KEYS", "from_dict", "save_config", "read_config_json",
+    "config_hash", "stable_hash", "valid_keys", "describe_keys",
 ]
 

@@ -261,9 +261,10 @@ def train_hash(cfg: Config) -> str:
 
 def eval_hash(cfg: Config) -> str:
     """What determines an evaluation of a trained model: `eval` and the segmenter's keys."""
-    per = to_dict(cfg)["perception"]
-    return stable_hash({"eval": to_dict(cfg)["eval"],
-                  "segmenter": {k: v for k, v in per.items() if k.startswith(SEGMENTER_PREFIX)}})
+    d = identity_dict(cfg)
+    per = d["perception"]
+    return stable_hash({"eval": d["eval"],
+                        "segmenter": {k: v for k, v in per.items() if k.startswith(SEGMENTER_PREFIX)}})
 
 
 def seeds_for(base_seed: int, n: int) -> list[int]:

@@ -349,5 +349,6 @@ def describe_shapes(shapes: dict[BatchDims, int]) -> str:
 
 __all__ = [
     "Sample", "make_samples", "split_samples", "NOT_PERFECT", "bucket_length", "BatchDims",
-    "Collator", "mask_targets", "Batches", "prefetch", "read_features", "describe_shapes", "language_batch",
+    "Collator", "mask_targets", "Batches", "prefetch", "read_features", "describe_shapes",
+    "language_batch",
 ]

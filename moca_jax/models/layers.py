@@ -35,18 +35,12 @@ def torch_summed_biases(bound: float):
     return init
 
 
-MATMUL_DTYPES = ("float32", "bfloat16")
-
-
 def matmul(x: jax.Array, kernel: jax.Array, dtype: str = "float32") -> jax.Array:
-    """x @ kernel with operands in `dtype` and float32 products (model.matmul_dtype).
+    """x @ kernel with operands in `dtype` and float32 products (model.matmul_dtype, which the
+    config validates).
 
     'bfloat16' rounds both operands to bfloat16 (8-bit mantissa) and accumulates in float32:
     the host's bfloat16 dot units run it ~3x faster than float32 at the decoder's shapes."""
-    if dtype == "float32":
-        return x @ kernel
-    if dtype not in MATMUL_DTYPES:
-        raise ValueError(f"model.matmul_dtype must be one of {MATMUL_DTYPES}, got {dtype!r}")
     return jnp.dot(x.astype(dtype), kernel.astype(dtype), preferred_element_type=jnp.float32)
 
 
@@ -62,11 +56,9 @@ def deferred_matmul(module: nn.Module, x: jax.Array, kernel: jax.Array, deferred
     if not deferred:
         return matmul(x, kernel, dtype)
     module.sow("tap_inputs", name + "_tap", x)
-    kernel = jax.lax.stop_gradient(kernel)
-    if dtype == "float32":
-        y = _matmul_transposed_vjp(x, kernel)
-    else:  # the rounded kernel is loop-invariant: XLA casts (and transposes) it once per step
-        y = _matmul_transposed_vjp(x.astype(dtype), kernel.astype(dtype))
+    # A rounded kernel is loop-invariant: XLA casts (and transposes) it once per train step.
+    kernel = jax.lax.stop_gradient(kernel).astype(dtype)
+    y = _matmul_transposed_vjp(x.astype(dtype), kernel)
     return module.perturb(name + "_tap", y, collection="taps")
 
 
