@@ -11,6 +11,7 @@ import json
 import math
 import os
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -131,7 +132,8 @@ def _run(tmp_path, *extra):
     cache, out = tmp_path / "cache", tmp_path / "out"
     # In this process (monkeypatched fakes, quick); the --jobs test covers the spawned workers.
     mode = [] if "--jobs" in extra else ["--in-process"]
-    argv = ["--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress", *mode,
+    argv = ["--config", TINY, "--cache", str(cache), "--keep", str(tmp_path / "keep"), "--out", str(out),
+            "--no-progress", *mode,
             *extra]
     return sweep_main(argv), cache, out
 
@@ -310,8 +312,8 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
         pytest.skip("training / evaluation packages not in place yet")
     cache, out = tmp_path / "cache", tmp_path / "out"
     cmd = [sys.executable, "-m", "moca_jax.sweep", "--preset", "table3", "--seeds", "1",
-           "--config", TINY, "--cache", str(cache), "--out", str(out), "--no-progress",
-           "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
+           "--config", TINY, "--cache", str(cache), "--keep", str(tmp_path / "keep"), "--out", str(out),
+           "--no-progress", "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
            "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10",
            "--set", f"data.root={tmp_path / 'data'}", "--jobs", "2"]
     # XLA's cheapest backend optimisation, as the model tests' `tjit`: the same computation,
@@ -329,6 +331,10 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
             assert stat["n"] == 1 and 0.0 <= stat["mean"] <= 100.0
     table = proc.stdout.split("## Offline")[0]
     assert sum(1 for line in table.splitlines() if re.match(r"\| \([a-h]\)", line)) == len(ran)
+    # Each run's kept results: the small files only, never a checkpoint.
+    kept = {p.name for p in (tmp_path / "keep").rglob("*") if p.is_file()}
+    assert kept == set(sweep.KEPT_RUN_FILES) | set(sweep.KEPT_EVAL_FILES)
+    assert len(list((tmp_path / "keep").glob("*/sweep_eval/*/" + sweep.EVAL_RESULTS))) == len(ran)
 
 
 def test_a_run_locked_by_a_live_sweep_is_skipped_and_a_stale_lock_taken_over(tmp_path, fakes):
@@ -351,6 +357,29 @@ def test_collect_computes_nothing(tmp_path, fakes):
     assert len(_calls(cache, "train_calls.log")) == 1 and len(_calls(cache, "eval_calls.log")) == 1
     rows = json.loads((out / "sweep.json").read_text())["rows"]
     assert ["success_rate" in r["summary"]["valid_seen"] for r in rows] == [True, False, False]
+
+
+def test_kept_results_survive_the_cache(tmp_path, fakes):
+    """A checkout with the kept results but no cache (a fresh clone of a repository they were
+    committed to) prints the same table with --collect, and a rerun recomputes nothing."""
+    rc, cache, out = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2")
+    assert rc == 0
+    first = json.loads((out / "sweep.json").read_text())["rows"]
+    keep = tmp_path / "keep"
+    assert not list(keep.rglob("trained.txt")), "a file that is not a result was kept"
+    assert len(list(keep.glob("*/" + sweep.TRAIN_DONE))) == 2
+    assert len(list(keep.glob("*/sweep_eval/*/" + sweep.EVAL_RESULTS))) == 6
+    shutil.rmtree(cache)
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2", "--collect")
+    collected = json.loads((out / "sweep.json").read_text())
+    assert rc == 0 and collected["cached"] == 6
+    assert [r["summary"] for r in collected["rows"]] == [r["summary"] for r in first]
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2")
+    assert rc == 0 and _calls(cache, "train_calls.log") == [] and _calls(cache, "eval_calls.log") == []
+    # A row whose evaluation is not kept trains its model again: the cache lost the checkpoints.
+    shutil.rmtree(next(keep.glob("*/sweep_eval")).parent)
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2")
+    assert rc == 0 and len(_calls(cache, "train_calls.log")) == 1 and len(_calls(cache, "eval_calls.log")) == 3
 
 
 def test_an_evaluation_with_errored_episodes_is_not_cached(tmp_path, monkeypatch):

@@ -41,6 +41,8 @@ def add_arguments(parser):
     g.add_argument("--train-instr-len", type=int, default=50, help="instruction tokens (default 50)")
     g.add_argument("--train-vocab", type=int, default=2360, help="word vocabulary size (default 2360)")
     g.add_argument("--train-grid", type=int, default=7, help="feature grid h = w (default 7)")
+    g.add_argument("--train-channels", type=int, default=512,
+                   help="feature channels (default 512, ResNet-18; semantic perception: 122)")
     g.add_argument("--train-set", action="append", default=[],
                    help="config override key=value applied to every config (repeatable)")
     g.add_argument("--train-plain-grads", action="store_true",
@@ -69,7 +71,7 @@ def _bench_config(path: str, batch: int, args) -> dict:
     cfg = load_config(path if Path(path).is_file() else REPO / path, args.train_set)
     vocab = args.train_vocab
     b = random_batch(0, B=batch, T=args.train_steps, Lg=args.train_goal_len,
-                     Li=args.train_instr_len, vocab_size=vocab, hw=args.train_grid, C=512,
+                     Li=args.train_instr_len, vocab_size=vocab, hw=args.train_grid, C=args.train_channels,
                      mask_size=None if cfg.model.ocl else cfg.model.mask_size,
                      lengths=[args.train_steps] * batch, goal_len=[args.train_goal_len] * batch,
                      instr_len=[args.train_instr_len] * batch)
@@ -137,7 +139,7 @@ def run(args) -> list[dict]:
     print(f"jax {jax.__version__} on {jax.devices()[0].platform} ({os.cpu_count()} CPUs, "
           f"load average {load:.1f} at start); "
           f"T={args.train_steps}, goal={args.train_goal_len}, instr={args.train_instr_len} tokens, "
-          f"{args.train_grid}x{args.train_grid}x512 frames, vocab {args.train_vocab}")
+          f"{args.train_grid}x{args.train_grid}x{args.train_channels} frames, vocab {args.train_vocab}")
     rows = []
     for path in configs:
         for batch in batches:

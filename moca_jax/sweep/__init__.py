@@ -10,7 +10,9 @@ IA/OE, or a retrained segmenter, reuse the trained model) and the evaluation par
 the `eval` section and the segmenter's keys. A finished piece has a marker file and is never
 recomputed; an interrupted training resumes through the trainer's own resume (same run folder).
 Because the cache lives in one folder for all presets (`--cache`, default `<train.runs_dir>/sweep`),
-the full-MOCA row that appears in every table is trained once.
+the full-MOCA row that appears in every table is trained once. Each finished run's small result
+files also go to a keep folder meant for version control (`--keep`, default `results/sweep`), so
+that a checkout without the cache still has, and `--collect` still prints, every finished row.
 
 The table prints Task SR and Goal-Cond with the path-length-weighted value in parentheses, for
 each validation split, as mean ± the half-width of a 95 % Student-t interval over seeds (one seed:
@@ -26,13 +28,14 @@ The package, one job a module:
 """
 
 from moca_jax.sweep.execution import LOCK, allowed_jobs, execute, execute_group, group_units
-from moca_jax.sweep.planning import (EVAL_DONE, EVAL_RESULTS, TRAIN_DONE, SweepError, Unit, eval_hash, plan,
-                                     seeds_for, train_hash)
+from moca_jax.sweep.planning import (EVAL_DONE, EVAL_RESULTS, KEPT_EVAL_FILES, KEPT_RUN_FILES, TRAIN_DONE,
+                                     SweepError, Unit, eval_hash, plan, seeds_for, train_hash)
 from moca_jax.sweep.presets import IA_OE, INPUTS, METRICS, PRESETS, STREAMS, TABLE3, Preset, Row
 from moca_jax.sweep.reports import format_cell, markdown, summarise, table_rows
 from moca_jax.sweep.stats import mean_interval, student_t_cdf, student_t_ppf
 
 __all__ = ["LOCK", "allowed_jobs", "execute", "execute_group", "group_units", "EVAL_DONE", "EVAL_RESULTS",
+           "KEPT_EVAL_FILES", "KEPT_RUN_FILES",
            "TRAIN_DONE", "SweepError", "Unit", "eval_hash", "plan", "seeds_for", "train_hash", "IA_OE", "INPUTS",
            "METRICS", "PRESETS", "STREAMS", "TABLE3", "Preset", "Row", "format_cell", "markdown", "summarise",
            "table_rows", "mean_interval", "student_t_cdf", "student_t_ppf"]

@@ -15,6 +15,9 @@ from moca_jax.sweep.presets import PRESETS
 from moca_jax.sweep.reports import markdown, summarise
 from moca_jax.util import format_table, write_json, write_text
 
+# The project keeps its sweeps' results here, committed (results/README.md).
+KEEP_DEFAULT = "results/sweep"
+
 
 def build_parser() -> argparse.ArgumentParser:
     lines = []
@@ -48,6 +51,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "overrides>])")
     parser.add_argument("--cache", default="",
                         help="run cache shared by all sweeps (default <train.runs_dir>/sweep)")
+    parser.add_argument("--keep", default=KEEP_DEFAULT,
+                        help="folder, meant for version control, that gets each finished run's small result files "
+                             "(markers, results.json, metrics.jsonl; never checkpoints) as it finishes, in the "
+                             "cache's layout; runs found there are not recomputed, and --collect reads them "
+                             "where the cache lacks them ('' = keep none; default %(default)s)")
     parser.add_argument("--dry-run", action="store_true",
                         help="list the rows, their configs and cache state; run nothing")
     parser.add_argument("--collect", action="store_true",
@@ -78,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         # With --set the base differs from the config file's: its own folder, not the same table's.
         default_out = f"{preset.name}-{base.name}" + (f"-{config_hash(base)[:8]}" if args.overrides else "")
         out = Path(args.out or os.path.join("sweeps", default_out))
-        units = plan(preset, base, seeds, cache, row_keys)
+        units = plan(preset, base, seeds, cache, row_keys, Path(args.keep) if args.keep else None)
     except (ConfigError, SweepError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -87,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.dry_run:
         listing = [{"row": u.row.key, "label": u.row.label, "seed": u.seed,
                     "overrides": " ".join(u.row.overrides) or "-", "run": u.train_key, "eval": u.eval_key,
-                    "state": "done" if u.trained and u.evaluated else
+                    "state": ("done" if u.trained else "kept") if u.evaluated else
                     ("trained" if u.trained else ("partial" if u.run_dir.exists() else "todo"))}
                    for u in units]
         print(f"{preset.title}: {len(units)} runs, {len(group_units(units))} trainings, cache {cache}\n")
@@ -98,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = allowed_jobs(args.jobs, args.job_mem_gb)
     if jobs < args.jobs:
         print(f"note: --jobs {args.jobs} lowered to {jobs} (free memory / --job-mem-gb)", file=sys.stderr)
-    cached = sum(1 for u in units if u.trained and u.evaluated)
+    cached = sum(1 for u in units if u.evaluated)
     earlier = os.environ.get(PROGRESS_ENV)
     if args.no_progress:  # also the runs' own bars, in this and every worker process
         os.environ[PROGRESS_ENV] = "0"
@@ -116,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     errors = {(r["train_key"], r["eval_key"]): r["error"] for r in records if "error" in r}
     summary_rows = summarise(preset, units, splits, errors)
     meta = {"preset": preset.name, "title": preset.title, "config": args.config,
-            "overrides": args.overrides, "seeds": seeds, "cache": str(cache),
+            "overrides": args.overrides, "seeds": seeds, "cache": str(cache), "keep": args.keep,
             "wall_s": time.time() - t0, "computed": len(units) - cached, "cached": cached,
             "total": len(units), "collect": args.collect,
             "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

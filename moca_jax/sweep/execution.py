@@ -1,7 +1,8 @@
 """Running a sweep's units: train (unless cached), then evaluate, each (row, seed) once.
 
 A finished piece has a marker file and is never recomputed; an interrupted training resumes
-through the trainer's own resume (same run folder). A lock file per run keeps two sweeps on one
+through the trainer's own resume (same run folder). Each finished piece's small result files are
+copied to the keep folder (`Unit.keep`) as soon as it finishes. A lock file per run keeps two sweeps on one
 cache from computing the same run; another lock makes the learned segmenter once for all workers.
 Runs go to fresh spawned processes (`jobs` at a time) unless `isolate=False`.
 """
@@ -146,6 +147,7 @@ def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable,
             train_fn(first.cfg, first.run_dir)
             _write_json(first.run_dir / TRAIN_DONE, {"train_s": time.time() - t0, "finished": time.time(),
                                                      "seed": first.seed})
+            first.keep()
     except Exception as e:  # noqa: BLE001 -- reported in the table, the sweep goes on
         err = f"training failed: {type(e).__name__}: {e}"
         write_text(first.run_dir / "sweep_error.txt", traceback.format_exc())
@@ -170,6 +172,7 @@ def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable,
             _write_json(u.eval_dir / EVAL_RESULTS, results)
             _write_json(u.eval_dir / EVAL_DONE, {"eval_s": time.time() - t0, "finished": time.time(),
                                                  "overrides": list(u.row.overrides)})
+            u.keep()
             records.append({"train_key": u.train_key, "eval_key": u.eval_key})
         except Exception as e:  # noqa: BLE001
             write_text(u.eval_dir / "sweep_error.txt", traceback.format_exc())
@@ -213,7 +216,9 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True,
     default) and dies in the middle of a compile."""
     if not isolate and jobs > 1:
         raise SweepError("isolate=False (--in-process) runs one job at a time; drop --jobs")
-    todo = [g for g in group_units(units) if not all(u.trained and u.evaluated for u in g)]
+    # A group whose evaluations are all finished (in the cache or kept) needs nothing, even where
+    # the cache lacks its checkpoints; any other group trains first unless the cache has the model.
+    todo = [g for g in group_units(units) if not all(u.evaluated for u in g)]
     if not todo:
         return []
     # The dataset and features are shared by all rows: build them once, before any worker

@@ -4,6 +4,11 @@ The training part of a run is keyed by the hash of every config section but `eva
 segmenter's `perception.segmenter_*` keys (so evaluation-only ablations, or a retrained segmenter,
 reuse the trained model); the evaluation part by the `eval` section and the segmenter's keys.
 A run lives at `<cache>/<train hash>-s<seed>`, its evaluations at `sweep_eval/<eval hash>`.
+
+The cache holds checkpoints and is not meant for version control. A second, small copy of each
+finished run, its *kept results* (`KEPT_RUN_FILES`, `KEPT_EVAL_FILES`; never a checkpoint), goes
+to the same layout under a keep folder that is: a checkout that has them but no cache still has
+every finished row, and `--collect` reads them where the cache lacks a run.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from pathlib import Path
 
 from moca_jax.config import Config, ConfigError, identity_dict, stable_hash
 from moca_jax.sweep.presets import Preset, Row
+from moca_jax.util import copy_file
 
 # Sections that determine a trained model (everything but evaluation).
 TRAIN_SECTIONS = ("data", "env", "model", "train", "perception")
@@ -22,6 +28,9 @@ DATA_SECTIONS = ("data", "env", "perception")
 TRAIN_DONE = "sweep_train_done.json"
 EVAL_DONE = "sweep_eval_done.json"
 EVAL_RESULTS = "sweep_results.json"
+# What the kept results of a run hold: enough to print its table row and plot its curves.
+KEPT_RUN_FILES = (TRAIN_DONE, "sweep_config.json", "metrics.jsonl")
+KEPT_EVAL_FILES = (EVAL_DONE, EVAL_RESULTS)
 
 
 class SweepError(RuntimeError):
@@ -38,14 +47,44 @@ class Unit:
     eval_key: str
     run_dir: Path
     eval_dir: Path
+    keep_dir: Path | None = None  # <keep>/<train_key>: the kept results, None = none kept
+
+    @property
+    def keep_eval_dir(self) -> Path | None:
+        return None if self.keep_dir is None else self.keep_dir / self.eval_dir.relative_to(self.run_dir)
 
     @property
     def trained(self) -> bool:
+        """The model is trained and its checkpoints are in the cache."""
         return (self.run_dir / TRAIN_DONE).is_file()
+
+    def finished_eval_dir(self) -> Path | None:
+        """The folder holding this unit's finished evaluation: the cache's, else the kept copy."""
+        for d in (self.eval_dir, self.keep_eval_dir):
+            if d is not None and (d / EVAL_DONE).is_file() and (d / EVAL_RESULTS).is_file():
+                return d
+        return None
 
     @property
     def evaluated(self) -> bool:
-        return (self.eval_dir / EVAL_DONE).is_file() and (self.eval_dir / EVAL_RESULTS).is_file()
+        return self.finished_eval_dir() is not None
+
+    def run_file(self, name: str) -> Path:
+        """The run's file `name`: the cache's where it has one, else the kept copy's path."""
+        path = self.run_dir / name
+        if path.is_file() or self.keep_dir is None:
+            return path
+        return self.keep_dir / name
+
+    def keep(self) -> None:
+        """Copy the run's and its evaluation's result files (those that exist) to the keep folder."""
+        if self.keep_dir is None:
+            return
+        for src_dir, dst_dir, names in ((self.run_dir, self.keep_dir, KEPT_RUN_FILES),
+                                        (self.eval_dir, self.keep_eval_dir, KEPT_EVAL_FILES)):
+            for name in names:
+                if (src_dir / name).is_file():
+                    copy_file(src_dir / name, dst_dir / name)
 
 
 # The instance segmenter is trained apart from the policy (lazily, for evaluations with learned
@@ -74,7 +113,9 @@ def seeds_for(base_seed: int, n: int) -> list[int]:
 
 
 def plan(preset: Preset, base: Config, seeds: list[int], cache: Path,
-         rows: list[str] | None = None) -> list[Unit]:
+         rows: list[str] | None = None, keep: Path | None = None) -> list[Unit]:
+    """One Unit per (row, seed) of the chosen rows (all by default); `keep`: the kept-results
+    folder (None: keep none)."""
     chosen = list(preset.rows)
     if rows:
         known = {r.key: r for r in preset.rows}
@@ -93,6 +134,7 @@ def plan(preset: Preset, base: Config, seeds: list[int], cache: Path,
             train_key = f"{train_hash(cfg)}-s{seed}"
             eval_key = eval_hash(cfg)
             run_dir = cache / train_key
-            units.append(Unit(row, seed, cfg, train_key, eval_key, run_dir, run_dir / "sweep_eval" / eval_key))
+            units.append(Unit(row, seed, cfg, train_key, eval_key, run_dir, run_dir / "sweep_eval" / eval_key,
+                              None if keep is None else keep / train_key))
     return units
 

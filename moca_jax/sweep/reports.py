@@ -37,9 +37,10 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
             continue
         runs = []
         for u in by_row[row.key]:
-            results = _read_json(u.eval_dir / EVAL_RESULTS) if u.evaluated else None
-            train_info = _read_json(u.run_dir / TRAIN_DONE) or {}
-            eval_info = _read_json(u.eval_dir / EVAL_DONE) or {}
+            eval_dir = u.finished_eval_dir()
+            results = _read_json(eval_dir / EVAL_RESULTS) if eval_dir else None
+            train_info = _read_json(u.run_file(TRAIN_DONE)) or {}
+            eval_info = (_read_json(eval_dir / EVAL_DONE) if eval_dir else None) or {}
             run = {"seed": u.seed, "train_key": u.train_key, "eval_key": u.eval_key,
                    "run_dir": str(u.run_dir), "train_s": train_info.get("train_s"),
                    "eval_s": eval_info.get("eval_s"), "results": results}
@@ -48,7 +49,7 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
                 run["error"] = err
             runs.append(run)
         for run, u in zip(runs, by_row[row.key]):
-            run["offline"] = best_valid_record(u.run_dir)
+            run["offline"] = best_valid_record(u.run_file("metrics.jsonl"))
         summary: dict[str, dict] = {}
         done = [r for r in runs if r["results"] is not None]
         for split in splits:
@@ -80,11 +81,11 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
 OFFLINE = ("action_acc", "class_acc")
 
 
-def best_valid_record(run_dir: Path) -> dict | None:
-    """The last `kind == 'valid'` record flagged `best_seen` in the run's metrics.jsonl."""
+def best_valid_record(metrics_path: Path) -> dict | None:
+    """The last `kind == 'valid'` record flagged `best_seen` in a run's metrics.jsonl."""
     best = None
     try:
-        with open(run_dir / "metrics.jsonl") as f:
+        with open(metrics_path) as f:
             for line in f:
                 try:
                     rec = json.loads(line)
