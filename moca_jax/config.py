@@ -56,6 +56,10 @@ class DataConfig:
     # at the batch's longest real sequence).
     time_buckets: tuple[int, ...] = ()
     lang_buckets: tuple[int, ...] = ()
+    # Training batches of similar trajectory lengths (a speed departure; MOCA: uniformly random
+    # batches): 0 = off; k = sort each pool of k shuffled batches by length, then shuffle the
+    # batches. With fine `time_buckets` the batches pad to fewer steps, so an epoch costs less.
+    length_grouping: int = 0
     # Drop ALFRED's known-imperfect trajectories from train (MOCA's not_perfect_list).
     drop_not_perfect: bool = True
     # Use at most this many training annotations (0 = all); for quick experiments.
@@ -451,7 +455,8 @@ _CHOICES = {
 LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode": "resnet",
                               "perception.semantic_grid": 7, "perception.semantic_scale": 20.0,
                               "train.tensorboard": False, "train.loss_norm": "batch",
-                              "eval.mask_shape": "instance", "data.max_valid_annotations": 0}
+                              "eval.mask_shape": "instance", "data.max_valid_annotations": 0,
+                              "data.length_grouping": 0}
 
 
 def validate(cfg: Config) -> None:
@@ -470,6 +475,8 @@ def validate(cfg: Config) -> None:
         value = getattr(getattr(cfg, section), leaf)
         if value <= 0:
             raise ConfigError(f"config key {key!r} must be positive, got {value!r}")
+    if cfg.data.length_grouping < 0:
+        raise ConfigError(f"config key 'data.length_grouping' must be >= 0, got {cfg.data.length_grouping}")
     if cfg.model.df_kernel % 2 != 1:
         raise ConfigError(f"config key 'model.df_kernel' must be odd, got {cfg.model.df_kernel}")
     for key in ("model.vis_dropout", "model.hstate_dropout", "model.lang_dropout",

@@ -51,6 +51,7 @@ class Prepared:
     collate: Callable[[Sequence[Any], int], dict[str, np.ndarray]]
     seed: int
     timings: dict[str, float] = field(default_factory=dict)
+    length_grouping: int = 0  # data.length_grouping, for the training order
 
     @property
     def valid_splits(self) -> tuple[str, ...]:
@@ -59,7 +60,8 @@ class Prepared:
     def _batches(self, samples, batch_size: int, shuffle: bool):
         from moca_jax.data.batching import Batches
 
-        return Batches(samples, batch_size, self.collate, seed=self.seed, shuffle=shuffle)
+        return Batches(samples, batch_size, self.collate, seed=self.seed, shuffle=shuffle,
+                       length_grouping=self.length_grouping if shuffle else 0)
 
     def num_train_samples(self) -> int:
         return len(self.train_samples)
@@ -236,7 +238,7 @@ def prepare(cfg: Config, progress: bool = True) -> Prepared:
         pre.vocab.save(vocab_path)
     return Prepared(root=root, vocab_path=vocab_path, vocab_size=len(pre.vocab),
                     train_samples=train, valid_samples=valid, collate=Collator.from_config(cfg),
-                    seed=cfg.train.seed, timings=timings)
+                    seed=cfg.train.seed, timings=timings, length_grouping=cfg.data.length_grouping)
 
 
 __all__ = ["PipelineError", "Prepared", "prepare", "check_feature_headers"]

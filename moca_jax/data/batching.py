@@ -10,7 +10,8 @@ compiled shapes), filler rows
 same B. Features are memory-mapped (`<traj_dir>/features/<variant>.npy`) and cast to float32
 row by row, so only the batch is ever in memory (`moca_jax.data.features.FeatureStore`).
 
-`Batches` orders the samples: a permutation drawn from (seed, epoch) alone, so `batches(epoch,
+`Batches` orders the samples: a permutation drawn from (seed, epoch) alone (with
+`data.length_grouping`, batches of similar lengths, in random order), so `batches(epoch,
 start_step)` resumes exactly; `epoch_shapes(epoch)` lists the distinct padded shapes (= jit
 compiles) an epoch will produce without reading any feature. A background thread prepares the
 next batches while the current one is used.
@@ -246,15 +247,19 @@ class Batches:
     """Epochs of batches over a sample list, a pure function of (seed, epoch, step)."""
 
     def __init__(self, samples: Sequence[Sample], batch_size: int, collate: Callable | None = None, *,
-                 seed: int = 0, shuffle: bool = True, drop_last: bool = False, prefetch: int = 2):
+                 seed: int = 0, shuffle: bool = True, drop_last: bool = False, prefetch: int = 2,
+                 length_grouping: int = 0):
         if batch_size <= 0:
             raise ValueError(f"batch_size must be positive, got {batch_size}")
+        if length_grouping < 0:
+            raise ValueError(f"length_grouping must be >= 0, got {length_grouping}")
         if not samples:
             raise ValueError("no samples to batch")
         self.samples = list(samples)
         self.batch_size = batch_size
         self.collate = collate or Collator()
         self.seed, self.shuffle, self.drop_last, self.prefetch = seed, shuffle, drop_last, prefetch
+        self.length_grouping = length_grouping
 
     def __len__(self) -> int:
         n, b = len(self.samples), self.batch_size
@@ -263,7 +268,25 @@ class Batches:
     def epoch_order(self, epoch: int) -> np.ndarray:
         if not self.shuffle:
             return np.arange(len(self.samples))
-        return np.random.default_rng([self.seed, epoch]).permutation(len(self.samples))
+        rng = np.random.default_rng([self.seed, epoch])
+        order = rng.permutation(len(self.samples))
+        return self._group_by_length(order, rng) if self.length_grouping else order
+
+    def _group_by_length(self, order: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """`data.length_grouping`: cut the shuffled order into pools of `length_grouping` batches,
+        sort each pool by trajectory length and cut it into batches, then shuffle the full batches
+        (the short last batch stays last). Each batch then holds similar lengths, so it pads to
+        fewer steps, while which samples meet in a pool stays random."""
+        B, pool = self.batch_size, self.length_grouping * self.batch_size
+        lengths = np.array([s.length for s in self.samples])
+        batches = []
+        for i in range(0, len(order), pool):
+            chunk = order[i:i + pool]
+            chunk = chunk[np.argsort(lengths[chunk], kind="stable")]
+            batches += [chunk[j:j + B] for j in range(0, len(chunk), B)]
+        full = [b for b in batches if len(b) == B]
+        short = [b for b in batches if len(b) < B]
+        return np.concatenate([full[k] for k in rng.permutation(len(full))] + short)
 
     def batch_samples(self, epoch: int, step: int, order: np.ndarray | None = None) -> list[Sample]:
         order = self.epoch_order(epoch) if order is None else order

@@ -128,6 +128,35 @@ def test_shuffle_is_deterministic_and_resume_is_exact(index):
         assert x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
 
 
+def test_length_grouping_batches_similar_lengths_and_resumes_exactly(index):
+    samples = bt.make_samples(index, VARIANTS)
+    lengths = np.array([s.length for s in samples])
+    B = 2
+    plain = bt.Batches(samples, B, seed=7)
+    grouped = bt.Batches(samples, B, seed=7, length_grouping=3)
+    order = grouped.epoch_order(0)
+    assert sorted(order) == list(range(len(samples)))  # every sample once
+    assert np.array_equal(order, bt.Batches(samples, B, seed=7, length_grouping=3).epoch_order(0))
+    assert not np.array_equal(order, grouped.epoch_order(1))
+    # Each batch of B is a run of one length-sorted pool of 3 batches of the shuffled order.
+    shuffled = plain.epoch_order(0)
+    pools = [set(shuffled[i:i + 3 * B]) for i in range(0, len(shuffled), 3 * B)]
+    batches = [order[i:i + B] for i in range(0, len(order), B)]
+    for b in batches:
+        pool = next(p for p in pools if set(b) <= p)
+        rest = [lengths[i] for i in pool - set(b)]
+        assert all(lengths[b].max() <= x or lengths[b].min() >= x for x in rest), "a pool's batch is not a run"
+    assert len(batches[-1]) == len(samples) % B or len(samples) % B == 0  # the short batch last
+    # Less padding: the mean of each batch's longest trajectory falls.
+    def mean_longest(o):
+        return np.mean([lengths[o[i:i + B]].max() for i in range(0, len(o), B)])
+    assert mean_longest(order) < mean_longest(shuffled)
+    for (_, _, x), (_, _, y) in zip(list(grouped.iterate(0, 0, 1))[3:], grouped.iterate(0, 3, 1)):
+        assert all(np.array_equal(x[k], y[k]) for k in x)
+    with pytest.raises(ValueError, match="length_grouping"):
+        bt.Batches(samples, B, length_grouping=-1)
+
+
 def test_variants_are_separate_samples(root, index):
     cfg = Config()
     cfg.data.feature_variants = VARIANTS
