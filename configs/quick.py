@@ -41,7 +41,7 @@ def get_config() -> Config:
     cfg.perception.pretrain_batch_size = 16
     cfg.perception.pretrain_max_frames = 1500
     cfg.perception.eval_max_frames = 300
-    # Segmenter (moca_jax/perception/segmenter.py): 160 px input, U-Net at 80 px, 300 steps of
+    # Segmenter (moca_jax/perception/segmenter/): 160 px input, U-Net at 80 px, 300 steps of
     # 16 augmented frames at lr 1e-2 (760 s measured on the shared 2 cores, load 3-5).
     cfg.perception.segmenter_size = 160
     cfg.perception.segmenter_steps = 300

@@ -104,7 +104,7 @@ class Env:
         unseen = tuple(getattr(env_cfg, "unseen_scenes", UNSEEN_SCENES))
         if tuple(sorted(unseen)) != tuple(sorted(UNSEEN_SCENES)):
             raise EnvError(f"config key 'env.unseen_scenes' is {unseen}; the simulator's held-out floor plans "
-                           f"are {UNSEEN_SCENES} (moca_jax/env/scene.py), expected those")
+                           f"are {UNSEEN_SCENES} (moca_jax/env/scene/data.py), expected those")
         return cls(int(env_cfg.frame_size), fov=float(getattr(env_cfg, "fov", DEFAULT_FOV)),
                    reach=float(getattr(env_cfg, "reach", VISIBILITY_DISTANCE)),
                    alfred_state_reset=bool(getattr(env_cfg, "alfred_state_reset", False)),

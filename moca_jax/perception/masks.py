@@ -18,6 +18,7 @@ with ALFRED's row-major RLE (`moca_jax.data.rle`).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -28,6 +29,7 @@ import numpy as np
 
 from moca_jax.alfred_spec import CLASSES, class_id
 from moca_jax.data import rle
+from moca_jax.util import atomic_path
 
 
 @dataclass
@@ -104,8 +106,9 @@ class PrecomputedWriter:
 
     def __init__(self, out_dir: str | os.PathLike, name: str = "detections"):
         self.path = Path(out_dir) / f"{name}.jsonl"
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = self.path.with_name(self.path.name + ".tmp")
+        # The file is streamed to the shared atomic writer's temporary name and renamed on close.
+        self._atomic = contextlib.ExitStack()
+        self.tmp = self._atomic.enter_context(atomic_path(self.path))
         self.f = open(self.tmp, "w")
         self.count = 0
 
@@ -123,18 +126,18 @@ class PrecomputedWriter:
 
     def close(self) -> Path:
         self.f.close()
-        os.replace(self.tmp, self.path)
+        self._atomic.close()
         return self.path
 
     def __enter__(self):
         return self
 
-    def __exit__(self, exc_type, *_):
+    def __exit__(self, exc_type, exc, tb):
         if exc_type is None:
             self.close()
-        else:  # nothing half-written
+        else:  # nothing half-written: the temporary file is removed
             self.f.close()
-            self.tmp.unlink(missing_ok=True)
+            self._atomic.__exit__(exc_type, exc, tb)
 
 
 class PrecomputedMasks:

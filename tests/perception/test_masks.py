@@ -43,7 +43,13 @@ def test_precomputed_roundtrip_and_errors(tmp_path):
     expected = [gen(f) for f in frames]
     replay = iter(expected)
     path = masks.write_precomputed(tmp_path / "dets", frames, lambda obs: next(replay))
-    assert path.name == "detections.jsonl" and not list(path.parent.glob("*.tmp"))
+    assert path.name == "detections.jsonl" and not list(path.parent.glob("*.tmp*"))
+    # A writer interrupted by an error leaves nothing, not a half-written file.
+    with pytest.raises(RuntimeError, match="stop"):
+        with masks.PrecomputedWriter(tmp_path / "broken") as w:
+            w.add(frames[0].rgb, expected[0])
+            raise RuntimeError("stop")
+    assert list((tmp_path / "broken").iterdir()) == []
     pre = masks.PrecomputedMasks(tmp_path / "dets")
     assert len(pre) == 4
     for f, want in zip(frames, expected):
