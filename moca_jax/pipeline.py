@@ -143,12 +143,15 @@ def _check_alfred_features(cfg: Config, root: Path, samples: Sequence[Any]) -> N
     if not missing:
         return
     convert = f"python -m moca_jax.perception convert-feat --root {root} --workers 4"
+    weights = cfg.perception.encoder_weights or "<ImageNet ResNet-18 .npz, from convert-weights>"
+    raw = (f"python -m moca_jax.perception raw-features --root {root} --config <this config> "
+           f"--set perception.encoder_weights={weights}")
     parts = []
     orig = sorted(missing.pop("orig", ()))
     if orig:
         parts.append(f"{len(orig)} trajectories have no features/orig.npy, e.g. {_examples(orig, 1)}: convert "
                      f"ALFRED's feat_conv.pt of every trajectory with `{convert}` (resumable; each file's T+1 "
-                     f"frames are picked from its layout)")
+                     f"frames are picked from its layout), or encode the full release's raw images with `{raw}`")
     if missing:
         variants = sorted(missing)
         files = sorted(f for v in variants for f in missing[v])
@@ -156,10 +159,11 @@ def _check_alfred_features(cfg: Config, root: Path, samples: Sequence[Any]) -> N
         parts.append(
             f"data.da is on and data.feature_variants asks for {', '.join(variants)}, but {len(files)} of those "
             f"feature files are missing, e.g. {_examples(files, 1)}. ALFRED ships only the original frames' "
-            f"features (feat_conv.pt); MOCA made its augmented ones from ALFRED's raw images. Train without "
-            f"augmentation with `--set data.da=false` (the paper's 'w/o DA' row), or, with augmented "
-            f"feat_conv files at hand (MOCA's feat_conv_colorSwapK.pt, ABP's *_panoramic.pt), convert them "
-            f"with `{convert}` and keep only the variants you have (`--set data.feature_variants="
+            f"features (feat_conv.pt); MOCA made its augmented ones from ALFRED's raw images. Make them so "
+            f"from the full release's <traj>/raw_images/*.jpg with `{raw}` (every variant, resumable), or "
+            f"train without augmentation with `--set data.da=false` (the paper's 'w/o DA' row), or, with "
+            f"augmented feat_conv files at hand (MOCA's feat_conv_colorSwapK.pt, ABP's *_panoramic.pt), "
+            f"convert them with `{convert}` and keep only the variants you have (`--set data.feature_variants="
             f"{','.join(have)}`)")
     raise PipelineError("; ".join(parts))
 

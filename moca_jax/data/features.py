@@ -16,7 +16,8 @@ json_feat_2.1.0's T+1 (one per low action, then the stop frame) and the full rel
 image of `traj_data['images']` (+10 copies of the last frame), of which ALFRED's loader keeps
 the first image of each low action, then the last row. Any other count is refused.
 `python -m moca_jax.perception convert-feat --root DIR` converts every trajectory of a root
-(`convert_root`: worker processes, resumable, atomic).
+(`convert_root`: worker processes, resumable, atomic); it keeps the files that `raw-features`
+made from the full release's raw images (keyed `RAW_IMAGES_KEY`), which use the same layout rule.
 """
 
 from __future__ import annotations
@@ -224,10 +225,11 @@ LAYOUTS = {
 
 
 def feat_conv_rows(rows: int, n_frames: int, images: Sequence[dict] | None = None, *,
-                   panoramic: bool = False, where: str = "feature file") -> tuple[np.ndarray, str]:
+                   panoramic: bool = False, where: str = "feature file", items: str = "rows") -> tuple[np.ndarray, str]:
     """Which `n_frames` (= T+1) of a feature tensor's `rows` are the trajectory's frames, and the
     layout they come from (a key of `LAYOUTS`); a count that maps to no layout is a
-    `FeatureError` naming `where` and the counts it accepts.
+    `FeatureError` naming `where` and the counts it accepts. The full release's raw images
+    (`raw_images/*.jpg` in name order) are laid out as its rows (`items` names them in errors).
 
     - `rows == T+1`: json_feat_2.1.0 (one row per low action, then the stop frame), as it is.
     - `rows == len(images)` or `len(images) + 10`: ALFRED's full release (one row per image,
@@ -262,7 +264,7 @@ def feat_conv_rows(rows: int, n_frames: int, images: Sequence[dict] | None = Non
     else:
         accepted += (", or one row per image of traj_data['images'] (ALFRED's full release; "
                      "give the trajectory's traj_data.json so the rows can be matched)")
-    raise FeatureError(f"{where}: {rows} rows for a trajectory of {T} low actions; accepted: {accepted}")
+    raise FeatureError(f"{where}: {rows} {items} for a trajectory of {T} low actions; accepted: {accepted}")
 
 
 def read_feat_conv_raw(path: str | os.PathLike, *, view: int = 2) -> tuple[np.ndarray, bool]:
@@ -391,6 +393,11 @@ def feat_conv_sources(traj_dir: str | os.PathLike) -> dict[str, Path]:
     return {v: p for v, (_, p) in sorted(found.items())}
 
 
+# The index key prefix of files made from ALFRED's raw images (perception's raw-features), which
+# convert-feat keeps (--force replaces them): every variant of a trajectory stays from one encoder.
+RAW_IMAGES_KEY = "raw_images:"
+
+
 def _source_key(src: Path, dtype: str, view: int) -> str:
     st = src.stat()
     text = json.dumps({"src": src.name, "size": st.st_size, "mtime_ns": st.st_mtime_ns, "dtype": dtype,
@@ -438,6 +445,9 @@ def convert_trajectory(traj_dir: str | os.PathLike, *, dtype: str = "float16", v
             key = _source_key(src, dtype, view)
             if not force and store.has(variant, key) and _looks_converted(store.path(variant), n, dtype):
                 res["cached"].append(variant)
+                continue
+            if not force and store.path(variant).is_file() and (store.key(variant) or "").startswith(RAW_IMAGES_KEY):
+                res["cached"].append(variant)  # made from the raw images: kept, not mixed with feat_conv's
                 continue
             arr, panoramic = read_feat_conv_raw(src, view=view)
             frames, layout = select_feat_conv(arr, n, images, panoramic=panoramic, where=str(src))
@@ -532,4 +542,4 @@ def convert_root(root: str | os.PathLike, *, workers: int = 1, dtype: str = "flo
 __all__ = ["FeatureStore", "FeatureError", "check_features", "read_header", "check_feature_files",
            "LAYOUTS", "FULL_RELEASE_EXTRA_ROWS", "feat_conv_rows", "read_feat_conv_raw", "read_feat_conv",
            "select_feat_conv", "convert_feat_conv", "feat_conv_sources", "convert_trajectory",
-           "convert_root", "DTYPES"]
+           "convert_root", "DTYPES", "RAW_IMAGES_KEY"]

@@ -22,6 +22,8 @@ EPILOG = """commands:
   convert-weights torchvision ResNet-18 state dict (.npz / .pt) -> the project's encoder .npz
   convert-feat    ALFRED feat_conv.pt (N, 512, 7, 7) -> features .npy (T+1, 7, 7, 512): a whole
                   root (--root DIR: every <traj>/features/orig.npy, resumable, N workers) or one file
+  raw-features    ALFRED's raw images (the full release's <traj>/raw_images/*.jpg) -> the features
+                  of every DA variant (MOCA's augmentation), with given encoder weights; resumable
 
 examples:
   python -m moca_jax.perception pretrain --config configs/quick.py
@@ -30,6 +32,8 @@ examples:
   python -m moca_jax.perception convert-weights resnet18.pth encoder.npz
   python -m moca_jax.perception convert-feat --root data/json_feat_2.1.0 --workers 4
   python -m moca_jax.perception convert-feat traj/feat_conv.pt traj/features/orig.npy
+  python -m moca_jax.perception raw-features --root data/full_2.1.0 --config configs/alfred_feat_quick.py \
+      --set perception.encoder_weights=resnet18_imagenet.npz
 """
 
 
@@ -138,7 +142,8 @@ image of each low action, then the last row. Any other count is refused, naming 
     p.add_argument("out", nargs="?", help="output .npy, e.g. <traj>/features/orig.npy")
     p.add_argument("--root", default=None, help="convert every trajectory under this root (ALFRED's json_feat_2.1.0)")
     p.add_argument("--workers", type=int, default=1, help="with --root: worker processes (default: %(default)s)")
-    p.add_argument("--force", action="store_true", help="with --root: convert again what is already converted")
+    p.add_argument("--force", action="store_true", help="with --root: convert again what is already converted, "
+                   "and replace the features raw-features made from raw images (kept otherwise)")
     p.add_argument("--traj", default=None, help="the trajectory's traj_data.json (default: the one beside SRC)")
     p.add_argument("--length", type=int, default=None,
                    help="T+1 (= len(low_actions) + 1) when no traj_data.json is at hand: then only a file of "
@@ -146,6 +151,29 @@ image of each low action, then the last row. Any other count is refused, naming 
     p.add_argument("--dtype", choices=("float16", "float32"), default="float16")
     p.add_argument("--view", type=int, default=2, help="view of a panoramic (5, N, C, h, w) file (2 = front)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser(
+        "raw-features", help="features of every DA variant from ALFRED's raw images (the full release)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="""Features of ALFRED's trajectories made as MOCA made its augmented ones: from the full
+release's raw images (<root>/<split>/<task>/<trial>/raw_images/*.jpg), each augmented (colour swap,
+AutoAugment) and encoded by the frozen ResNet-18 of perception.encoder_weights (ImageNet's, through
+convert-weights), into <traj>/features/<variant>.npy.
+
+Every trajectory of the split file's training split gets every variant of data.feature_variants
+(whatever data.da says: the command exists to make them), the validation splits 'orig', as MOCA.
+The T+1 frames are the JPEGs convert-feat would pick as rows: the first image of each low action,
+then the last one for the stop. Resumable (a rerun skips the files made with the same encoder and
+settings; features/orig.npy converted from feat_conv.pt is replaced, so all variants come from one
+encoder), atomic, with progress. A trajectory without raw_images/, with an image count that maps
+to none of its actions' layouts, or with an unreadable JPEG is listed at the end (exit code 2);
+the others are done. Use the config (and --set overrides) you train with.""")
+    _add_config(p)
+    p.add_argument("--root", dest="data", help="the ALFRED root holding train/, valid_seen/, ... (= --data)")
+    p.add_argument("--splits", nargs="+", default=None, help="splits (default: data.train_split + data.valid_splits)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="threads decoding and augmenting the next trajectories' JPEGs while the encoder runs "
+                        "(default: %(default)s)")
 
     args = parser.parse_args(argv)
     try:
@@ -193,6 +221,14 @@ def _run(args) -> int:
 
         _print(extract_features(cfg, cfg.data.root, args.splits, progress=progress))
         return 0
+    if args.command == "raw-features":
+        from moca_jax.perception.features import extract_features
+
+        summary = extract_features(cfg.replace("data.da=true"), cfg.data.root, args.splits, progress=progress,
+                                   raw_images=True, workers=args.workers)
+        errors = summary.pop("errors")
+        _print(summary)
+        return _report_errors(errors, "trajectory(ies) without features")
     if args.command == "probe":
         from moca_jax.perception.probe import ProbeSettings, format_report, run_probe, write_report
 
@@ -259,14 +295,19 @@ def _convert_feat(args) -> int:
         print(f"error: no feat_conv*.pt under {args.root} (expected <split>/<task>/<trial>/feat_conv.pt, "
               "as in ALFRED's json_feat_2.1.0)", file=sys.stderr)
         return 2
-    if errors:
-        for e in errors[:20]:
-            print(f"error: {e}", file=sys.stderr)
-        more = " (the first 20 above)" if len(errors) > 20 else ""
-        print(f"error: {len(errors)} feature file(s) not converted{more}; the others were; fix or remove "
-              "them and rerun (what is done is skipped)", file=sys.stderr)
-        return 2
-    return 0
+    return _report_errors(errors, "feature file(s) not converted")
+
+
+def _report_errors(errors: list[str], what: str, shown: int = 20) -> int:
+    """A whole root's failures on stderr (the first `shown`) and the exit code: 2 if any."""
+    if not errors:
+        return 0
+    for e in errors[:shown]:
+        print(f"error: {e}", file=sys.stderr)
+    more = f" (the first {shown} above)" if len(errors) > shown else ""
+    print(f"error: {len(errors)} {what}{more}; the others were done; fix or remove them and rerun (what is "
+          "done is skipped)", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

@@ -10,8 +10,15 @@ input size, dtype and augmentation seed, so that:
   temporary, removed on the next run);
 - features made with other weights are rebuilt, never trusted.
 
-Frames of the next trajectory are replayed and augmented in a background thread while the
+Frames of the next trajectories are replayed and augmented in background threads while the
 encoder runs on the current one.
+
+ALFRED's frames are not re-rendered: with `raw_images=True` they are read from the full
+release's `<traj>/raw_images/*.jpg` (`frames.raw_image_frames`, the rows convert-feat picks),
+and then go through the same resize, augmentation, encoder and store; their files are keyed as
+the simulator's (prefixed `RAW_IMAGES_KEY`, which convert-feat leaves alone), and a trajectory
+that fails (no raw_images, an image count that maps to no layout, an unreadable JPEG) is
+reported in the summary's `errors` while the others are done (CLI: `raw-features`).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import hashlib
 import json
 import os
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, Sequence
@@ -28,9 +36,9 @@ import numpy as np
 
 from moca_jax.data import schema
 from moca_jax.data.augment import augment_frames
-from moca_jax.data.features import FeatureError, FeatureStore
+from moca_jax.data.features import RAW_IMAGES_KEY, FeatureError, FeatureStore
 from moca_jax.perception.encoder import FrozenEncoder, config_encoder, resize_frames
-from moca_jax.perception.frames import Frame, replay
+from moca_jax.perception.frames import Frame, raw_image_frames, replay
 from moca_jax.util import file_digest, progress_bar
 
 
@@ -57,7 +65,7 @@ def split_variants(cfg, split: str) -> tuple[str, ...]:
 
 
 def _frames_array(frames: list, where: str, expected: int) -> np.ndarray:
-    rgb = np.stack([np.asarray(getattr(f, "rgb", f), np.uint8) for f in frames]) if frames else None
+    rgb = np.stack([np.asarray(getattr(f, "rgb", f), np.uint8) for f in frames]) if len(frames) else None
     if rgb is None or len(rgb) != expected:
         got = 0 if rgb is None else len(rgb)
         raise FeatureError(f"{where}: the replay gave {got} frames, expected {expected} (len(low_actions) + 1)")
@@ -67,27 +75,53 @@ def _frames_array(frames: list, where: str, expected: int) -> np.ndarray:
 def _no_frames(traj: dict, frame_size: int):
     raise FeatureError(f"trajectory {traj.get('task_id')!r}: an ALFRED data root has no frames to re-render; "
                        "convert ALFRED's feat_conv.pt of every trajectory into <traj>/features/orig.npy with "
-                       "`python -m moca_jax.perception convert-feat --root <data.root>`")
+                       "`python -m moca_jax.perception convert-feat --root <data.root>`, or encode the full "
+                       "release's raw images with `python -m moca_jax.perception raw-features --root <data.root>`")
+
+
+def raw_images_encoder(cfg):
+    """The encoder of ALFRED's raw images: the configured weights (`perception.encoder_weights`,
+    e.g. ImageNet's, converted); never a default pretrained on simulator frames."""
+    if cfg.perception.mode != "resnet":
+        raise FeatureError(f"perception.mode={cfg.perception.mode!r}: ALFRED's raw images are RGB only (no "
+                           "instance maps); their features need perception.mode=resnet")
+    if not cfg.perception.encoder_weights:
+        raise FeatureError("perception.encoder_weights is empty: ALFRED's raw images are encoded with given "
+                           "weights, e.g. torchvision's ImageNet ResNet-18 (`python -m moca_jax.perception "
+                           "convert-weights resnet18.pth encoder.npz`, then --set perception.encoder_weights="
+                           "encoder.npz)")
+    return config_encoder(cfg, build=False)
 
 
 def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequence[str] | None = None,
                      progress: bool = True, *, encoder: FrozenEncoder | None = None,
-                     frame_source: Callable[[dict, int], list] | None = None) -> dict:
+                     frame_source: Callable[[dict, int], list] | None = None, raw_images: bool = False,
+                     workers: int = 1) -> dict:
     """Extract (or complete) the features of `splits` under `root`; returns a summary dict.
 
     `encoder` defaults to the config's (`config_encoder(cfg)`, which makes the default weights when
-    missing); `frame_source(traj, frame_size) -> frames` to the simulator's replay.
+    missing; with `raw_images`, `raw_images_encoder(cfg)`); `frame_source(traj, frame_size) ->
+    frames` to the simulator's replay; `raw_images=True` reads ALFRED's `<traj>/raw_images/*.jpg`
+    instead (see the module docstring). `workers` threads read and augment the frames of the
+    next trajectories while the encoder runs.
     """
     root = Path(root or cfg.data.root)
     splits = list(splits or (cfg.data.train_split, *cfg.data.valid_splits))
+    if workers < 1:
+        raise FeatureError(f"workers={workers}: expected at least 1")
     if encoder is None:
-        encoder = config_encoder(cfg, progress=progress)
+        encoder = raw_images_encoder(cfg) if raw_images else config_encoder(cfg, progress=progress)
+    with_instances = getattr(encoder, "needs_instances", False)
+    if raw_images and (frame_source is not None or with_instances):
+        raise FeatureError("raw_images=True reads the frames from raw_images/*.jpg (RGB only): no frame_source, "
+                           "and an encoder of RGB frames (perception.mode=resnet)")
     if frame_source is None and cfg.data.source == "alfred":
         frame_source = _no_frames
     source = frame_source or replay
     pcfg = cfg.perception
     key = feature_key(encoder, pcfg)
     split_file = schema.resolve_splits_file(root, cfg.data.splits_file or None)
+    errors: list[str] = []  # raw images: one bad trajectory must not stop a whole root
 
     # What is missing, and how many frames it takes (known from the JSON: len(low_actions) + 1).
     jobs = []
@@ -96,21 +130,31 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
         for ref in schema.iter_split(root, split_file, split):
             store = FeatureStore(ref.dir)
             variants = split_variants(cfg, split)
-            # ALFRED's features cannot be re-made here: any existing file is taken as it is.
-            wanted = None if cfg.data.source == "alfred" else trajectory_key(key, ref.path)
+            if raw_images and not ref.path.is_file():
+                errors.append(f"{ref.path}: trajectory file does not exist (listed in the split file as "
+                              f"{split}: {ref.task!r})")
+                continue
+            if raw_images:  # keyed as the simulator's, so that a rerun skips exactly what is done
+                wanted = RAW_IMAGES_KEY + trajectory_key(key, ref.path)
+            else:  # ALFRED's converted features cannot be re-made here: any existing file is taken as it is
+                wanted = None if cfg.data.source == "alfred" else trajectory_key(key, ref.path)
             todo = [v for v in variants if not store.has(v, wanted)]
             done_files += len(variants) - len(todo)
             if not todo:
                 continue
-            n = len(ref.load()["plan"]["low_actions"]) + 1
+            try:
+                n = len(ref.load()["plan"]["low_actions"]) + 1
+            except schema.DataError as e:
+                if not raw_images:
+                    raise
+                errors.append(str(e))
+                continue
             jobs.append((ref, todo, n, wanted))  # the trajectory is re-read when its turn comes (memory)
             total_frames += n * len(todo)
 
-    with_instances = getattr(encoder, "needs_instances", False)
-
     def prepare(job):
         ref, todo, n, _ = job
-        raw = source(ref.load(), cfg.env.frame_size)
+        raw = raw_image_frames(ref.dir, ref.load()) if raw_images else source(ref.load(), cfg.env.frame_size)
         frames = resize_frames(_frames_array(raw, str(ref.path), n), encoder.image_size)
         variants = {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
         if with_instances:  # the augmented colours with the frames' own instances
@@ -118,26 +162,37 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
                         for v, aug in variants.items()}
         return variants
 
-    written = 0
+    written = encoded = 0
     t0 = time.perf_counter()
-    bar = progress_bar(total=total_frames, unit="frame", desc="features", disable=not progress, smoothing=0.1)
-    with ThreadPoolExecutor(1) as pool:
-        pending = pool.submit(prepare, jobs[0]) if jobs else None
+    bar = progress_bar(total=total_frames, unit="frame", desc="raw-features" if raw_images else "features",
+                       disable=not progress, smoothing=0.1)
+    with ThreadPoolExecutor(workers) as pool:
+        pending = deque(pool.submit(prepare, job) for job in jobs[:workers])
         for i, (ref, todo, n, wanted) in enumerate(jobs):
-            variants = pending.result()
-            pending = pool.submit(prepare, jobs[i + 1]) if i + 1 < len(jobs) else None
+            future = pending.popleft()
+            if i + workers < len(jobs):
+                pending.append(pool.submit(prepare, jobs[i + workers]))
+            try:
+                variants = future.result()
+            except schema.DataError as e:  # FeatureError included
+                if not raw_images:
+                    raise
+                errors.append(str(e))
+                bar.update(n * len(todo))
+                continue
             store = FeatureStore(ref.dir)
             store.clean()
             for v in todo:
                 store.write(v, encoder.encode(variants[v]), dtype=pcfg.feature_dtype, key=wanted or key)
                 written += 1
+                encoded += n
                 bar.update(n)
             bar.set_postfix(fps=f"{bar.n / max(time.perf_counter() - t0, 1e-9):.1f}")
     bar.close()
     seconds = time.perf_counter() - t0
     return {"root": str(root), "splits": splits, "key": key, "files_written": written, "files_cached": done_files,
-            "frames": total_frames, "seconds": seconds,
-            "frames_per_s": total_frames / seconds if total_frames and seconds > 0 else 0.0}
+            "frames": encoded, "seconds": seconds,
+            "frames_per_s": encoded / seconds if encoded and seconds > 0 else 0.0, "errors": errors}
 
 
-__all__ = ["extract_features", "feature_key", "trajectory_key", "split_variants"]
+__all__ = ["extract_features", "feature_key", "trajectory_key", "split_variants", "raw_images_encoder"]

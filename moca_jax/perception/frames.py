@@ -4,6 +4,8 @@ A frame here is what the simulator's `Observation` holds: `rgb` (H, W, 3) uint8,
 (H, W) int32 (0 = no interactable object), `objects` {instance_id: (object_id, class_name)}.
 The encoder pretraining and the segmenter learn from frames of the TRAINING split only (its
 scenes are the seen ones); their reported quality is measured on `valid_unseen` frames.
+ALFRED's own frames (the full release's `raw_images/*.jpg`, RGB only) come from
+`raw_image_frames`, for feature extraction.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import os
 import zlib
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Iterator
 
 import cv2
@@ -18,6 +21,7 @@ import numpy as np
 
 from moca_jax.alfred_spec import class_id, class_label_from_object_id, has_interaction
 from moca_jax.data import schema
+from moca_jax.data.features import FeatureError, feat_conv_rows
 
 
 @dataclass
@@ -60,6 +64,47 @@ def replay(traj: dict, frame_size: int) -> list[Frame]:
     except ImportError as e:
         raise RuntimeError(f"the simulator (moca_jax.env.iter_trajectory_frames) is not available: {e}") from None
     return [as_frame(o) for o in iter_trajectory_frames(traj, frame_size)]
+
+
+# ----------------------------------------------------------------------------------------------
+# ALFRED's raw images (the full release: <traj>/raw_images/000000000.jpg, ...)
+
+RAW_IMAGES_DIR = "raw_images"
+
+
+def raw_image_frames(traj_dir: str | os.PathLike, traj: dict) -> np.ndarray:
+    """The T+1 frames of an ALFRED trajectory, `(T+1, H, W, 3)` uint8 RGB, from its raw images.
+
+    The JPEGs in name order are laid out as the full release's feat_conv rows (one per entry of
+    `traj['images']`, then 10 copies of the last frame), so they are picked by the same rule as
+    convert-feat's (`feat_conv_rows`: the first image of each low action, then the last one for
+    the stop; T+1 JPEGs are taken as they are). Only the picked JPEGs are decoded. A missing
+    folder, a count that maps to no layout, a JPEG named otherwise than its `images` entry and
+    an unreadable JPEG are each a `FeatureError` naming the folder or the file."""
+    folder = Path(traj_dir) / RAW_IMAGES_DIR
+    if not folder.is_dir():
+        raise FeatureError(f"{folder}: no such folder; ALFRED's full release has the frames of every "
+                           f"trajectory there (raw_images/000000000.jpg, ...)")
+    jpegs = sorted(p for p in folder.iterdir() if p.suffix.lower() == ".jpg")
+    images = traj.get("images") if isinstance(traj.get("images"), list) else None
+    n = len(traj["plan"]["low_actions"]) + 1
+    idx, layout = feat_conv_rows(len(jpegs), n, images, where=str(folder), items="JPEGs")
+    if layout == "full":  # JPEG i is traj['images'][i] (named .png there: ALFRED saved them as .jpg)
+        for i in idx[:-1]:
+            name = images[i].get("image_name")
+            if name and jpegs[i].stem != Path(name).stem:
+                raise FeatureError(f"{jpegs[i]}: JPEG {i} in name order, but traj_data['images'][{i}] is {name!r} "
+                                   f"(expected {Path(name).stem}.jpg); is a JPEG missing or renamed?")
+    frames: list[np.ndarray] = []
+    for i in idx:
+        bgr = cv2.imread(str(jpegs[i]), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise FeatureError(f"{jpegs[i]}: not a readable JPEG (OpenCV could not decode it)")
+        if frames and bgr.shape != frames[0].shape:
+            raise FeatureError(f"{jpegs[i]}: {bgr.shape[1]}x{bgr.shape[0]} pixels, but {jpegs[idx[0]].name} is "
+                               f"{frames[0].shape[1]}x{frames[0].shape[0]}; expected one size per trajectory")
+        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    return np.stack(frames)
 
 
 def trajectory_rng(seed: int, name: str) -> np.random.Generator:
@@ -181,4 +226,5 @@ def synthetic_frames(n: int, size: int = 64, seed: int = 0, **kw) -> list[Frame]
 
 
 __all__ = ["Frame", "Interaction", "interaction_frames", "as_frame", "class_map", "resize_labels", "replay",
+           "RAW_IMAGES_DIR", "raw_image_frames",
            "sample_frames", "synthetic_frame", "synthetic_frames", "SYNTH_CLASSES"]

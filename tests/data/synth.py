@@ -59,6 +59,15 @@ def make_traj(segments: list[list[str]], *, n_descs: int | None = None, with_end
     }
 
 
+def images_for(counts: list[int]) -> list[dict]:
+    """traj_data['images'] with `counts[k]` images for low action k (smooth navigation, delays),
+    as ALFRED's full release lists them."""
+    out = []
+    for low_idx, n in enumerate(counts):
+        out += [{"low_idx": low_idx, "high_idx": 0, "image_name": f"{len(out):09d}.png"} for _ in range(n)]
+    return out
+
+
 NAV = ["MoveAhead_25", "RotateLeft_90", "LookDown_15", "RotateRight_90"]
 
 

@@ -14,16 +14,9 @@ import pytest
 from moca_jax.data.features import (FeatureError, FeatureStore, check_feature_files, convert_feat_conv,
                                     convert_root, feat_conv_rows, feat_conv_sources, read_header)
 from moca_jax.perception.__main__ import main as perception_main
+from tests.data.synth import images_for
 
 C, H = 8, 2  # channels and grid side of the synthetic tensors (ALFRED: 512, 7)
-
-
-def images_for(counts: list[int]) -> list[dict]:
-    """traj_data['images'] with `counts[k]` images for low action k (smooth navigation, delays)."""
-    out = []
-    for low_idx, n in enumerate(counts):
-        out += [{"low_idx": low_idx, "high_idx": 0, "image_name": f"{len(out):09d}.png"} for _ in range(n)]
-    return out
 
 
 def counts_31_actions() -> list[int]:
