@@ -5,7 +5,8 @@ ALFRED's trajectories, human language and ResNet-18 features (`feat_conv.pt`, co
 quick.py's small model: 400 training annotations, 40 validation annotations per split, 3 epochs
 at lr 1e-3, batch 8. Nothing is generated or pretrained. Departures from the paper, all for
 speed or because ALFRED does not ship them: no data augmentation (`data.da=false`: ALFRED ships
-only the original frames' features; MOCA made its colour-swapped ones from ALFRED's raw images),
+only the original frames' features; MOCA made its colour-swapped ones from ALFRED's raw images,
+which `python -m moca_jax.perception raw-features --root DIR` does with given encoder weights),
 the smaller hidden sizes, the subsets, coarse length buckets. ALFRED's episodes cannot be rolled
 out here (they need AI2-THOR): the validation losses and accuracies in metrics.jsonl are the
 measure. The whole release: `--set data.max_train_annotations=0 --set data.max_valid_annotations=0`.

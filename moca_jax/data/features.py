@@ -115,7 +115,9 @@ class FeatureStore:
         `length` (= T+1), per-frame shape `grid` = (h, w, C) and dtype where given."""
         path = self.path(variant)
         if not path.is_file():
-            raise FeatureError(f"{path}: feature file does not exist (run `python -m moca_jax.perception features`)")
+            raise FeatureError(f"{path}: feature file does not exist (make it with `python -m moca_jax.perception "
+                               "features` on a simulator root; on ALFRED's, `convert-feat --root` or `raw-features "
+                               "--root`)")
         try:
             arr = np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
         except Exception as e:  # truncated or not an .npy
