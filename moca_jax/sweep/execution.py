@@ -10,6 +10,7 @@ Runs go to fresh spawned processes (`jobs` at a time) unless `isolate=False`.
 from __future__ import annotations
 
 import os
+import socket
 import time
 import traceback
 from pathlib import Path
@@ -103,25 +104,39 @@ def execute_group(units: list[Unit], train_fn: Callable | None = None,
 
 def _lock(run_dir: Path, name: str = "") -> int | None:
     """Take a lock file (the run's by default); returns the owner's pid if another live process
-    holds it, None once this process holds it."""
+    holds it, None once this process holds it. The file appears with its owner in it ("<host>
+    <pid>", written under a temporary name, then hard-linked), so another sweep never reads it
+    empty and takes it for a stale one; a lock of a dead process on this host is stale, one of
+    another host (a machine sharing the filesystem) cannot be checked from here and counts as held."""
     run_dir.mkdir(parents=True, exist_ok=True)
     path = run_dir / (name or LOCK)
-    for _ in range(2):
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
+    tmp = path.with_name(f"{path.name}.tmp{os.getpid()}")
+    tmp.write_text(f"{socket.gethostname()} {os.getpid()}")
+    try:
+        for _ in range(2):
             try:
-                pid = int(path.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and _alive(pid):
-                return pid
-            path.unlink(missing_ok=True)  # stale: its sweep was killed
-            continue
-        with os.fdopen(fd, "w") as f:
-            f.write(str(os.getpid()))
-        return None
-    return 0
+                os.link(tmp, path)
+                return None
+            except FileExistsError:
+                owner = _lock_owner(path)
+                if owner:
+                    return owner
+                path.unlink(missing_ok=True)  # stale: its sweep was killed
+        return 0
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _lock_owner(path: Path) -> int:
+    """The pid holding a lock file, 0 where its process is dead (or the file unreadable)."""
+    try:
+        host, _, pid = path.read_text().strip().rpartition(" ")
+        pid = int(pid)
+    except (OSError, ValueError):
+        return 0
+    if host and host != socket.gethostname():
+        return pid
+    return pid if _alive(pid) else 0
 
 
 def _alive(pid: int) -> bool:
