@@ -1,4 +1,4 @@
-"""`python -m moca_jax.env {generate,replay,show}`: the simulator's dataset tools."""
+"""`python -m moca_jax.env {generate,replay,show,alfred-scenes,alfred-replay}`: the simulator's dataset tools."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from pathlib import Path
 from moca_jax import alfred_spec as spec
 from moca_jax.env.generate import SPLITS, generate_dataset, replay_dataset
 from moca_jax.env.show import write_episode
+from moca_jax.util import write_json
 
 _EPILOG = """\
 Frames are not stored on disk: every trajectory is re-rendered deterministically from its
@@ -74,6 +75,41 @@ def _cmd_replay(args) -> int:
     return 0 if not failed and res.get("all", {}).get("episodes", 0) > 0 else 1
 
 
+def _cmd_alfred_scenes(args) -> int:
+    from moca_jax.env.grounded import build_scenes
+
+    t0 = time.perf_counter()
+    scenes = build_scenes(args.root, args.out, progress=not args.quiet)
+    cells = sorted(int(s.navigable.sum()) for s in scenes.values())
+    print(f"{len(scenes)} floor plans rebuilt in {args.out} after {time.perf_counter() - t0:.1f} s "
+          f"(navigable cells: median {cells[len(cells) // 2] if cells else 0}); summary {args.out / 'index.json'}")
+    return 0 if scenes else 1
+
+
+def _cmd_alfred_replay(args) -> int:
+    from moca_jax.env.grounded import replay_split
+
+    res = replay_split(args.root, args.split, scenes_dir=args.scenes, limit=args.limit, progress=not args.quiet)
+    print(f"{args.split}: {res['successes']}/{res['trajectories']} trajectories reach all their goal conditions "
+          f"({100 * res['success_rate']:.1f} %; goal conditions {100 * res['goal_condition_rate']:.1f} %) on "
+          f"{res['floor_plans']} rebuilt floor plans, {res['wall_s']['total']:.0f} s "
+          f"({res['wall_s']['scenes']:.0f} s building scenes)")
+    print(f"ALFRED's own masks pick the plan's target in the rebuilt frames at "
+          f"{100 * res['mask_agreement']:.1f} % of {res['interactions']} interactions")
+    if res["failures"]:
+        w = max(len(k) for k in res["failures"])
+        print(f"{'failure (first failing step)':<{w}}  trajectories")
+        for k, v in res["failures"].items():
+            print(f"{k:<{w}}  {v:>12}")
+        if args.examples:
+            for k, ex in res["examples"].items():
+                for e in ex[:args.examples]:
+                    print(f"  [{k}] {e}")
+    if args.json:
+        write_json(args.json, res)
+    return 0
+
+
 def _cmd_show(args) -> int:
     path = write_episode(args.traj, args.out, frame_size=args.frame_size, annotation=args.ann,
                          fps=args.fps, png_dir=args.png_dir)
@@ -115,6 +151,33 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(fn=_cmd_replay)
+
+    a = sub.add_parser("alfred-scenes", help="rebuild ALFRED's floor plans from its trajectory files",
+                       description="Rebuild every ALFRED floor plan as a simulator Scene: navigable cells from "
+                                   "the expert poses, fixtures at their objectIds sized by class priors and the "
+                                   "poses that use them (moca_jax/env/scene/grounded.py). Seen floor plans come "
+                                   "from train + valid_seen, valid_unseen's four from valid_unseen alone. Writes "
+                                   "OUT/FloorPlan<n>.json and OUT/index.json.")
+    a.add_argument("--root", required=True, type=Path, help="ALFRED's json_2.1.0 folder (train/, valid_seen/, ...)")
+    a.add_argument("--out", required=True, type=Path, help="output folder for the scene files")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
+    a.set_defaults(fn=_cmd_alfred_scenes)
+
+    ar = sub.add_parser("alfred-replay", help="replay ALFRED's experts on the rebuilt floor plans",
+                        description="Replay every ALFRED expert trajectory of a split in its rebuilt floor plan "
+                                    "(its own initial object poses; interactions through the Env's mask path) "
+                                    "and print the fraction reaching all their goal conditions, with each "
+                                    "failure counted under the category of its first failing step.")
+    ar.add_argument("--root", required=True, type=Path, help="ALFRED's json_2.1.0 folder")
+    ar.add_argument("--split", default="valid_seen", choices=("train", "valid_seen", "valid_unseen"),
+                    help="split to replay (default valid_seen)")
+    ar.add_argument("--scenes", type=Path, default=None,
+                    help="scene folder written by alfred-scenes (default: rebuild the split's floor plans now)")
+    ar.add_argument("--limit", type=int, default=None, help="replay only the first N trajectories")
+    ar.add_argument("--examples", type=int, default=0, help="print up to N example failures per category")
+    ar.add_argument("--json", type=Path, default=None, help="also write the results to this JSON file")
+    ar.add_argument("--quiet", action="store_true", help="no progress bar")
+    ar.set_defaults(fn=_cmd_alfred_replay)
 
     s = sub.add_parser("show", help="render one episode to a GIF or MP4 with instructions and masks",
                        description="Re-render a trajectory's episode and write it as an animated GIF or "

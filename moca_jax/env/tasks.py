@@ -164,7 +164,8 @@ def pose_distance(world: World, location: str) -> int:
     """
     try:
         _, gx, gz, grot, ghor = location.split("|")
-        goal = (int(gx), int(gz), int(grot) % 4)
+        ox, oz = world.scene.grid_origin  # ALFRED's grid cell of the scene's (0, 0)
+        goal = (int(gx) - ox, int(gz) - oz, int(grot) % 4)
         ghor = int(ghor)
     except (ValueError, AttributeError):
         return 10 ** 6

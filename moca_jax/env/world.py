@@ -312,7 +312,7 @@ class World:
             return ActionResult(False, f"PutObject failed: {oid} is not a receptacle")
         if r.cls.openable and not r.is_open:
             return ActionResult(False, f"PutObject failed: {oid} is closed")
-        if not cat.can_hold(r.object_type, h.object_type):
+        if not self._can_hold(r, h.object_type):
             return ActionResult(False, f"PutObject failed: a {h.object_type} cannot be put in a {r.object_type}")
         spot = self._spot_for(h, r)
         if spot is None:
@@ -321,6 +321,12 @@ class World:
         h.parent = oid
         self.held = None
         return ActionResult(True)
+
+    def _can_hold(self, r: SceneObject, obj_type: str) -> bool:
+        """The catalogue's rule, or THOR's (any pickupable, space permitting) in scenes that ask."""
+        if self.scene.any_receptacle:
+            return r.cls.receptacle and cat.get(obj_type).pickupable
+        return cat.can_hold(r.object_type, obj_type)
 
     def _spot_for(self, h: SceneObject, r: SceneObject, near: tuple[float, float] | None = None,
                   pending: tuple[SceneObject, ...] = ()):
@@ -427,7 +433,7 @@ class World:
     def _pieces(self, o: SceneObject) -> list[SceneObject]:
         """The pieces of a sliced object, side by side along its length in its place."""
         piece_cls = cat.get(o.cls.slice_class)
-        n = o.cls.n_slices
+        n = self.scene.slice_counts.get(o.object_type, o.cls.n_slices)
         x, y, z = o.position
         sx, sy, sz = o.size
         along_x = sx >= sz
@@ -453,7 +459,7 @@ class World:
         cx, cy, cz = container.position
         near = []
         for k, r in self.objects.items():
-            if k == container.object_id or not cat.can_hold(r.object_type, piece.object_type) \
+            if k == container.object_id or not self._can_hold(r, piece.object_type) \
                     or (r.cls.openable and not r.is_open) or self.is_hidden(k):
                 continue
             x0, z0, x1, z1, y, _ = surface(r)

@@ -153,6 +153,14 @@ class Scene:
     `navigable[i, j]` is True when the agent may stand at (i * GRID, j * GRID). `structure`
     holds unnamed boxes that block and render but are not objects (instance id 0), as
     `(x0, y0, z0, x1, y1, z1, (r, g, b))`.
+
+    Three fields only the ALFRED-grounded scenes set (scene/grounded.py); their defaults are the
+    procedural world's rules. `grid_origin` is the ALFRED grid cell (x/0.25, z/0.25) of this
+    scene's cell (0, 0): ALFRED's coordinates may be negative, a Scene's start at 0, so planner
+    locations (`loc|x|z|...`) are shifted by it. `slice_counts` overrides a class's number of
+    pieces (THOR cuts a Bread into up to 9, the catalogue into 3). `any_receptacle` is THOR's
+    PutObject with forceAction: any pickupable goes in any receptacle where it fits, instead of
+    the catalogue's `receptacles` lists.
     """
 
     scene_num: int
@@ -167,6 +175,9 @@ class Scene:
     start_pose: AgentPose
     structure: list[tuple] = field(default_factory=list)
     dirty_and_empty: bool = False
+    grid_origin: tuple[int, int] = (0, 0)
+    slice_counts: dict[str, int] = field(default_factory=dict)
+    any_receptacle: bool = False
 
     @property
     def unseen(self) -> bool:

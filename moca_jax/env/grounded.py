@@ -1,0 +1,199 @@
+"""ALFRED's own expert trajectories replayed on the ALFRED-grounded floor plans (scene/grounded.py).
+
+`build_scenes(root, out)` writes every floor plan's Scene (`alfred-scenes`); `replay_split(root,
+split)` replays each trajectory of a split from its own initial state (`alfred-replay`): the
+navigation actions on the grid, each interaction through the Env's mask path with the target's
+pixels in the rendered frame (so the target must be in view, in reach and valid for the action),
+and the goal conditions of `task_type` / `pddl_params` checked at the end. A trajectory that does
+not reach them is counted under the category of its first failing step (`failure_category`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from pathlib import Path
+
+from moca_jax import alfred_spec as spec
+from moca_jax.env.env import Env
+from moca_jax.env.scene import grounded as gs
+from moca_jax.env.scene.data import SceneError
+from moca_jax.env.tasks import Task, TaskError
+from moca_jax.env.trajectory import rle_decode
+from moca_jax.util import progress_bar, write_json
+
+ALL_SPLITS = ("train", "valid_seen", "valid_unseen")
+
+
+def build_scenes(root, out_dir=None, *, scene_nums=None, progress: bool = True) -> dict[int, "gs.Scene"]:
+    """Every floor plan of `root` (train + valid_seen for the seen ones, valid_unseen alone for its
+    four) as a Scene; with `out_dir`, written as FloorPlan<n>.json plus index.json (a summary)."""
+    wanted = None if scene_nums is None else set(int(n) for n in scene_nums)
+    splits = [s for s in ALL_SPLITS if wanted is None or any(s in gs.splits_for(n) for n in wanted)]
+    files = sum(1 for s in splits for _ in gs.iter_split_files(root, s))
+    with progress_bar(total=files, desc="read trajectories", unit="traj", disable=not progress) as bar:
+        evidence = gs.collect_evidence(root, splits, wanted, progress=bar)
+    scenes, index = {}, {}
+    for num in sorted(evidence):
+        ev = evidence[num]
+        scene = gs.build_floor_plan(ev)
+        scenes[num] = scene
+        index[f"FloorPlan{num}"] = {"splits": list(gs.splits_for(num)), "trajectories": ev.trajectories,
+                                    "navigable_cells": int(scene.navigable.sum()), "fixtures": len(scene.objects),
+                                    "fixtures_dropped": len(ev.fixtures) - len(scene.objects),
+                                    "unmodelled_classes": dict(ev.skipped_classes)}
+        if out_dir is not None:
+            write_json(gs.scene_file(out_dir, num), gs.scene_to_json(scene), indent=None)
+    if out_dir is not None:
+        write_json(Path(out_dir) / "index.json", {"format": gs.FORMAT, "root": str(root), "floor_plans": index})
+    return scenes
+
+
+def failure_category(error: str, env: Env | None = None, target: str | None = None) -> str:
+    """A named failure category of a step's error string (for the replay's table)."""
+    e = error or ""
+    if "out of reach" in e:
+        return "out of reach"
+    if "no valid positions" in e:
+        if env is not None and target in env.world.objects:
+            r = env.world.objects[target]
+            if r.cls.room(len(env.world.contents(target))) <= 0:
+                return "receptacle full"
+        return "no place fits on receptacle"
+    if "has room for" in e:
+        return "receptacle full (slices)"
+    if "cannot be put in" in e:
+        return "receptacle refuses class"
+    if "is closed" in e:
+        return "receptacle closed"
+    if "inside a closed receptacle" in e:
+        return "target inside a closed receptacle"
+    if "already" in e and "holds" not in e:
+        return "object already in that state"
+    if "already holds" in e:
+        return "hands full"
+    if "holds nothing" in e:
+        return "nothing held"
+    if "must hold a Knife" in e:
+        return "no knife held"
+    if "close" in e and "before" in e:
+        return "microwave open"
+    if "in the agent's hand" in e:
+        return "target held"
+    if "not visible" in e or "Bad interact mask" in e:
+        return "target not visible"
+    return "other: " + e.split(":")[0][:60]
+
+
+def reset_grounded(env: Env, floor: "gs.Scene", traj: dict, where: str = "traj_data"):
+    """Start an episode of an ALFRED trajectory on its rebuilt floor plan (its own initial state)."""
+    scene, pose = gs.initial_state(floor, traj, where)
+    task = Task.from_traj(traj, where) if "task_type" in traj else None
+    return env.reset_scene(scene, pose, task=task, high_pddl=traj.get("plan", {}).get("high_pddl", []))
+
+
+def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "traj_data") -> dict:
+    """Replay one ALFRED expert trajectory; {success, met, total, category, failure, interactions,
+    mask_agree} where `mask_agree` counts interactions whose own ALFRED RLE mask picks the same
+    object in the rebuilt frame (a measure of how close the geometry is, not needed to succeed)."""
+    try:
+        reset_grounded(env, floor, traj, where)
+    except (SceneError, TaskError, ValueError) as e:
+        return {"success": False, "met": 0, "total": 0, "category": "reset refused", "failure": str(e),
+                "interactions": 0, "mask_agree": 0}
+    failure, category, n_inter, agree = "", "", 0, 0
+    for k, low in enumerate(traj["plan"]["low_actions"]):
+        action = low["discrete_action"]["action"]
+        if not spec.has_interaction(action):
+            r = env.world.apply(action)  # what Env.step does for navigation, without its frame
+            ok, err, target = r.success, r.error, None
+        else:
+            n_inter += 1
+            target = gs.interaction_target(low)
+            obs = env.observation()
+            rle = (low["discrete_action"].get("args") or {}).get("mask")
+            if rle and obs.instances.shape == (spec.FRAME_SIZE, spec.FRAME_SIZE):
+                oid, _ = env.world.target_from_mask(rle_decode(rle, spec.FRAME_SIZE), obs.instances)
+                agree += int(oid == target)
+            mask = obs.mask_of(target)
+            if not mask.any():
+                ok, err = False, _why_unseen(env, target)
+            else:
+                _, info = env.step(action, mask)
+                ok, err = info.success, info.error
+                if ok and info.object_id != target:
+                    ok, err = False, f"the mask selected {info.object_id}, not {target}"
+        if not ok and not failure:
+            failure = f"low_actions[{k}] {action} {target or ''}: {err}".strip()
+            category = _category(err, env, target)
+    met, total = env.goal_conditions()
+    success = met == total
+    if not success and not category:
+        category, failure = "goal not met after a clean replay", f"{met}/{total} goal conditions"
+    return {"success": success, "met": met, "total": total, "category": "" if success else category,
+            "failure": "" if success else failure, "interactions": n_inter, "mask_agree": agree}
+
+
+def _why_unseen(env: Env, target: str) -> str:
+    w = env.world
+    if target not in w.objects:
+        return f"target not in the rebuilt scene: {target}"
+    if w.is_hidden(target):
+        return f"{target} is inside a closed receptacle"
+    if w.is_held(target):
+        return f"{target} is in the agent's hand"
+    return f"{target} is not visible (no pixel in the frame; {w.distance(target):.2f} m away)"
+
+
+def _category(err: str, env: Env, target: str | None) -> str:
+    if err.startswith("target not in the rebuilt scene"):
+        return "target not in scene"
+    if err.startswith("the mask selected"):
+        return "mask selects another object"
+    return failure_category(err, env, target)
+
+
+def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None, progress: bool = True,
+                 frame_size: int = spec.FRAME_SIZE) -> dict:
+    """Replay every expert trajectory of `split` on its rebuilt floor plan: success rate, goal-
+    condition rate, failures by category (and a few examples each), mask agreement, wall time."""
+    t0 = time.perf_counter()
+    paths = list(gs.iter_split_files(root, split))[:limit]
+    trajs = [(p, gs.read_traj(p)) for p in paths]
+    nums = sorted({t["scene"]["scene_num"] for _, t in trajs})
+    if scenes_dir is not None:
+        floors = {n: gs.load_floor_plan(scenes_dir, n) for n in nums}
+    else:
+        floors = build_scenes(root, scene_nums=nums, progress=progress)
+    t_scenes = time.perf_counter() - t0
+    env = Env(frame_size)
+    cats, examples, per_type = Counter(), {}, {}
+    n_ok = met = total = inter = agree = 0
+    for path, traj in progress_bar(trajs, desc=f"replay {split}", unit="traj", disable=not progress):
+        num = traj["scene"]["scene_num"]
+        if num not in floors:
+            r = {"success": False, "met": 0, "total": 0, "category": "no floor plan",
+                 "failure": f"FloorPlan{num} has no trajectory in {', '.join(gs.splits_for(num))}",
+                 "interactions": 0, "mask_agree": 0}
+        else:
+            r = replay_trajectory(env, floors[num], traj, str(path))
+        n_ok += r["success"]
+        met, total = met + r["met"], total + r["total"]
+        inter, agree = inter + r["interactions"], agree + r["mask_agree"]
+        tt = per_type.setdefault(traj.get("task_type", "?"), [0, 0])
+        tt[0] += 1
+        tt[1] += r["success"]
+        if not r["success"]:
+            cats[r["category"]] += 1
+            examples.setdefault(r["category"], []).append(f"{Path(path).parent.relative_to(root)}: {r['failure']}")
+    n = len(trajs)
+    return {"split": split, "trajectories": n, "success_rate": n_ok / max(n, 1), "successes": n_ok,
+            "goal_condition_rate": met / max(total, 1), "failures": dict(cats.most_common()),
+            "examples": {k: v[:5] for k, v in examples.items()},
+            "task_types": {k: {"trajectories": v[0], "success_rate": v[1] / v[0]} for k, v in sorted(per_type.items())},
+            "mask_agreement": agree / max(inter, 1), "interactions": inter,
+            "wall_s": {"scenes": round(t_scenes, 1), "total": round(time.perf_counter() - t0, 1)},
+            "floor_plans": len(floors)}
+
+
+__all__ = ["build_scenes", "replay_split", "replay_trajectory", "reset_grounded", "failure_category"]

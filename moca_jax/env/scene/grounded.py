@@ -1,0 +1,536 @@
+"""ALFRED-grounded floor plans: each of ALFRED's floor plans rebuilt as a Scene from ALFRED's own
+trajectory files, and each trajectory's initial state on it.
+
+What the files give, and how each part of the Scene is made from it:
+
+- navigable cells: the union of the agent poses the expert trajectories pass through (replay
+  `scene.init_action`, then MoveAhead / Rotate / Look on the 0.25 m grid; yaw 0 = +z, 90 = +x).
+  The room's walls are the bounding box of those cells and the objects, plus a margin.
+- fixtures (receptacles, faucets, lamps, ...): at their objectId positions (`Class|x|y|z`), sized
+  by the catalogue's class prior, grown to hold the objects the plans pick up from them and, for
+  large furniture (counters, tables, beds), to reach the point the agent looked at when it put
+  something on them; never over a navigable cell.
+- pickupables: every trajectory's own `scene.object_poses` (their objectIds are their initial
+  positions, as THOR names them), applied at reset by `initial_state`, with `object_toggles` and
+  `dirty_and_empty`.
+
+ALFRED's coordinates may be negative and a Scene starts at (0, 0): positions are shifted by a
+whole number of grid cells (`Scene.grid_origin`); objectIds keep ALFRED's strings. valid_unseen's
+floor plans (10, 219, 308, 424) are built from valid_unseen files alone (`SPLITS_FOR`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+from collections import defaultdict
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from moca_jax.env import objects as cat
+from moca_jax.env.scene.data import (AGENT_RADIUS, CAMERA_HEIGHT, GRID, AgentPose, Appearance, Scene, SceneError,
+                                     SceneObject, check_pose_angles, format_object_id, is_unseen, key_seed,
+                                     room_kind)
+from moca_jax.env.scene.geometry import footprint, surface
+from moca_jax.env.scene.procedural import scene_appearance
+
+FORMAT = "moca_jax.grounded_scene.v1"
+TRAJ_FILE = "traj_data.json"
+MARGIN = 1.0  # m of room kept around the cells and objects (where the walls stand)
+CLEARANCE = 0.15  # m a fixture keeps from every navigable cell (the agent stands there)
+WALL_HEIGHT = 2.6
+# THOR cuts these into more pieces than the catalogue (the largest index in ALFRED's plans + 1).
+SLICE_COUNTS = {"Apple": 3, "Tomato": 7, "Bread": 9, "Lettuce": 8, "Potato": 9, "Egg": 1}
+# Furniture whose objectId is far from the part touched: grown towards where the agent looked.
+LARGE = ("CounterTop", "DiningTable", "CoffeeTable", "SideTable", "Shelf", "Sofa", "ArmChair", "TVStand",
+         "Bed", "Desk", "Dresser", "BathtubBasin", "Ottoman", "Toilet")
+GAZE_RANGE = (0.35, 1.2)  # m: how far ahead the agent's gaze point may lie
+NAV_ACTIONS = {"MoveAhead": None, "RotateLeft": -90, "RotateRight": 90, "LookUp": -15, "LookDown": 15}
+UNSEEN_SPLIT = "valid_unseen"
+SEEN_SPLITS = ("train", "valid_seen")
+
+
+def splits_for(scene_num: int) -> tuple[str, ...]:
+    """The splits whose trajectories may build a floor plan: valid_unseen's own four plans only from
+    valid_unseen (nothing of them may leak into training), every other one from train + valid_seen."""
+    return (UNSEEN_SPLIT,) if is_unseen(scene_num) else SEEN_SPLITS
+
+
+# ---------------------------------------------------------------------------------------------
+# reading a trajectory
+
+
+def parse_object_id(object_id: str, where: str) -> tuple[str, tuple[float, float, float]]:
+    """(class, (x, y, z)) of a THOR objectId `Class|x|y|z`, `Sink|x|y|z|SinkBasin` (the basin) or
+    `Apple|x|y|z|AppleSliced_2` (a piece: the class of the piece, the whole's position)."""
+    parts = object_id.split("|") if isinstance(object_id, str) else []
+    try:
+        xyz = tuple(float(v) for v in parts[1:4])
+    except ValueError:
+        xyz = ()
+    if len(parts) not in (4, 5) or len(xyz) != 3:
+        raise SceneError(f"{where}: {object_id!r} is not a THOR objectId (expected Class|x|y|z)")
+    cls = parts[0] if len(parts) == 4 else re.sub(r"_\d+$", "", parts[4])
+    return cls, xyz
+
+
+def _pose_of(init_action: dict, where: str) -> AgentPose:
+    try:
+        x, z = float(init_action["x"]), float(init_action["z"])
+    except (KeyError, TypeError, ValueError):
+        raise SceneError(f"{where}: expected a TeleportFull dict with numbers x and z, got {init_action!r}") from None
+    rot, hor = check_pose_angles(init_action.get("rotation"), init_action.get("horizon"), where)
+    return AgentPose(round(x / GRID) * GRID, round(z / GRID) * GRID, rot, hor)
+
+
+def replay_poses(traj: dict, where: str = "traj_data") -> list[AgentPose]:
+    """The agent's pose (ALFRED's coordinates) before each low action, then after the last: the
+    expert's path replayed on the grid from `scene.init_action`. Interactions leave it where it is."""
+    try:
+        init, lows = traj["scene"]["init_action"], traj["plan"]["low_actions"]
+    except (KeyError, TypeError):
+        raise SceneError(f"{where}: expected scene.init_action and plan.low_actions") from None
+    pose = _pose_of(init, f"{where}.scene.init_action")
+    poses = [pose]
+    for k, low in enumerate(lows):
+        action = ((low or {}).get("api_action") or {}).get("action")
+        if action == "MoveAhead":
+            di, dj = pose.facing()
+            pose = dataclasses.replace(pose, x=pose.x + di * GRID, z=pose.z + dj * GRID)
+        elif action in ("RotateLeft", "RotateRight"):
+            pose = dataclasses.replace(pose, rotation=(pose.rotation + NAV_ACTIONS[action]) % 360)
+        elif action in ("LookUp", "LookDown"):
+            pose = dataclasses.replace(pose, horizon=pose.horizon + NAV_ACTIONS[action])
+        elif action is None:
+            raise SceneError(f"{where}.plan.low_actions[{k}]: no api_action.action")
+        poses.append(pose)
+    return poses
+
+
+def interaction_target(low: dict) -> str | None:
+    """The objectId an interaction low action acts on (a Put's receptacle), None for navigation."""
+    api = (low or {}).get("api_action") or {}
+    if api.get("action") in NAV_ACTIONS:
+        return None
+    return api.get("receptacleObjectId") if api.get("action") == "PutObject" else api.get("objectId")
+
+
+def pose_class(object_name: str) -> str:
+    """THOR's class of an objectName (`Mug_291e6e8a` -> Mug)."""
+    return object_name.rsplit("_", 1)[0] if "_" in object_name else object_name
+
+
+def _coordinate(entry, where: str) -> tuple[str, tuple[float, float, float]] | None:
+    """ALFRED's planner `coordinate*ObjectId`: [Class, [4x, 4x, 4z, 4z, 4y, 4y]] -> (Class, (x, y, z))."""
+    if not (isinstance(entry, list) and len(entry) == 2 and isinstance(entry[0], str)
+            and isinstance(entry[1], list) and len(entry[1]) == 6):
+        return None
+    b = [float(v) / 4 for v in entry[1]]
+    return entry[0], ((b[0] + b[1]) / 2, (b[4] + b[5]) / 2, (b[2] + b[3]) / 2)
+
+
+def is_fixture_class(cls: str) -> bool:
+    """Placed by the floor plan (not by object_poses): the catalogue's non-pickupable classes."""
+    c = cat.CATALOGUE.get(cls)
+    return c is not None and not c.pickupable
+
+
+# ---------------------------------------------------------------------------------------------
+# building a floor plan
+
+
+@dataclasses.dataclass
+class _Fixture:
+    object_id: str
+    cls: str
+    xyz: tuple[float, float, float]
+    touches: list = dataclasses.field(default_factory=list)  # (AgentPose, action) interacting with it
+    holds: list = dataclasses.field(default_factory=list)  # (x, y, z) of objects picked up from it
+
+
+@dataclasses.dataclass
+class FloorPlanEvidence:
+    """What one floor plan's trajectories say about it (ALFRED's coordinates)."""
+
+    scene_num: int
+    cells: set = dataclasses.field(default_factory=set)
+    fixtures: dict = dataclasses.field(default_factory=dict)
+    trajectories: int = 0
+    skipped_classes: dict = dataclasses.field(default_factory=lambda: defaultdict(int))
+
+    def fixture(self, object_id: str, cls: str, xyz) -> _Fixture:
+        f = self.fixtures.get(object_id)
+        if f is None:
+            f = self.fixtures[object_id] = _Fixture(object_id, cls, tuple(xyz))
+        return f
+
+    def add(self, traj: dict, where: str = "traj_data") -> None:
+        """Add one trajectory: its poses' cells, the fixtures it touches and where it touches them."""
+        poses = replay_poses(traj, where)
+        self.trajectories += 1
+        self.cells.update((int(round(p.x / GRID)), int(round(p.z / GRID))) for p in poses)
+        lows = traj["plan"]["low_actions"]
+        for k, low in enumerate(lows):
+            oid = interaction_target(low)
+            if oid is None:
+                continue
+            cls, xyz = parse_object_id(oid, f"{where}.plan.low_actions[{k}].api_action")
+            if is_fixture_class(cls):
+                self.fixture(oid, cls, xyz).touches.append((poses[k], low["api_action"]["action"]))
+            elif cls not in cat.CATALOGUE:
+                self.skipped_classes[cls] += 1
+        # a pickup's source receptacle (the planner's coordinateReceptacleObjectId) holds the object
+        for h, entry in enumerate(traj["plan"].get("high_pddl", [])):
+            pa = (entry or {}).get("planner_action") or {}
+            if pa.get("action") != "PickupObject":
+                continue
+            src = _coordinate(pa.get("coordinateReceptacleObjectId"), f"{where}.plan.high_pddl[{h}]")
+            obj = _coordinate(pa.get("coordinateObjectId"), f"{where}.plan.high_pddl[{h}]")
+            if src is None or obj is None or not is_fixture_class(src[0]):
+                continue
+            rid = self.resolve(src[0], src[1])
+            self.fixture(rid, src[0], src[1]).holds.append(obj[1])
+
+    def resolve(self, cls: str, xyz, tol: float = 0.02) -> str:
+        """The known objectId of class `cls` at `xyz` (a planner coordinate), else a new one."""
+        for oid, f in self.fixtures.items():
+            if f.cls == cls and max(abs(a - b) for a, b in zip(f.xyz, xyz)) <= tol:
+                return oid
+        return format_object_id(cls, *xyz)
+
+
+def _facing(fx: float, fz: float, touches) -> int:
+    """The yaw a fixture's front faces: towards where the agent stood to use it."""
+    if not touches:
+        return 0
+    ax = float(np.mean([p.x for p, _ in touches])) - fx
+    az = float(np.mean([p.z for p, _ in touches])) - fz
+    return int(round(math.degrees(math.atan2(ax, az)) / 90)) % 4 * 90
+
+
+def _conflicts(box, cells_xz: np.ndarray, clearance: float = CLEARANCE) -> np.ndarray:
+    """The navigable cell positions closer than `clearance` to a (x0, z0, x1, z1) box."""
+    x0, z0, x1, z1 = box
+    dx = np.maximum(np.maximum(x0 - cells_xz[:, 0], cells_xz[:, 0] - x1), 0.0)
+    dz = np.maximum(np.maximum(z0 - cells_xz[:, 1], cells_xz[:, 1] - z1), 0.0)
+    return cells_xz[dx * dx + dz * dz < clearance ** 2]
+
+
+def _clear(box, cells_xz: np.ndarray, keep=None):
+    """Shrink a box until no navigable cell is within CLEARANCE: each conflicting cell is cut off
+    on the side that keeps the most area (and `keep`, a point that must stay inside, if possible)."""
+    box = list(box)
+    for _ in range(64):
+        bad = _conflicts(box, cells_xz)
+        if not len(bad):
+            return tuple(box)
+        cx, cz = bad[0]
+        options = [(0, cx + CLEARANCE), (2, cx - CLEARANCE), (1, cz + CLEARANCE), (3, cz - CLEARANCE)]
+        best, best_area = None, -1.0
+        for side, v in options:
+            b = list(box)
+            if side in (0, 1):
+                b[side] = max(b[side], v)
+            else:
+                b[side] = min(b[side], v)
+            w, d = b[2] - b[0], b[3] - b[1]
+            if w < 0.05 or d < 0.05:
+                continue
+            area = w * d + (10.0 if keep is not None and b[0] <= keep[0] <= b[2] and b[1] <= keep[1] <= b[3] else 0)
+            if area > best_area:
+                best, best_area = b, area
+        if best is None:
+            return None
+        box = best
+    return tuple(box)
+
+
+def _gaze_point(pose: AgentPose, y: float) -> tuple[float, float]:
+    """Where the agent's view ray meets the plane at height y (clamped to GAZE_RANGE ahead)."""
+    h = math.radians(pose.horizon)
+    d = (CAMERA_HEIGHT - y) / math.tan(h) if h > math.radians(5) and CAMERA_HEIGHT > y else GAZE_RANGE[1]
+    d = min(max(d, GAZE_RANGE[0]), GAZE_RANGE[1])
+    th = math.radians(pose.rotation)
+    return pose.x + d * math.sin(th), pose.z + d * math.cos(th)
+
+
+def _vertical(cls: cat.ObjectClass, y_id: float, holds: list) -> tuple[float, float]:
+    """(bottom, height) of a fixture's box from its objectId height, what it holds and its prior."""
+    sy = cls.size[1]
+    ys = [p[1] for p in holds]
+    if cls.receptacle and cls.holds == "top":
+        top = float(np.median(ys)) if ys else (y_id if y_id > 0.25 else sy * cls.surface_frac)
+        if cls.on_floor:
+            return 0.0, max(top / cls.surface_frac, 0.05)
+        return max(top - sy, 0.0), sy
+    if cls.on_floor and y_id < 0.3:
+        y0 = 0.0
+    else:
+        y0 = max(y_id - sy / 2, 0.0)
+    if ys:  # its contents rest inside it
+        y0 = min(y0, max(min(ys) - 0.04, 0.0))
+        sy = max(sy, max(ys) + 0.1 - y0)
+    return y0, sy
+
+
+def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject | None:
+    """A fixture's SceneObject (ALFRED's coordinates): the class prior at its objectId position,
+    grown to hold what was picked up from it and (large furniture) to where the agent looked when
+    using it, kept CLEARANCE away from every navigable cell. None when no box fits there."""
+    c = cat.get(f.cls)
+    x, y_id, z = f.xyz
+    facing = _facing(x, z, f.touches)
+    sx, sz = (c.size[2], c.size[0]) if facing % 180 == 90 else (c.size[0], c.size[2])
+    y0, sy = _vertical(c, y_id, f.holds)
+    box = (x - sx / 2, z - sz / 2, x + sx / 2, z + sz / 2)
+    pts = [(p[0], p[2]) for p in f.holds]
+    if f.cls in LARGE:
+        top = y0 + sy * (c.surface_frac if c.receptacle else 1.0)
+        pts += [_gaze_point(p, top) for p, _ in f.touches]
+    for px, pz in pts:  # grow to each point unless that would cover a navigable cell
+        grown = (min(box[0], px - 0.06), min(box[1], pz - 0.06), max(box[2], px + 0.06), max(box[3], pz + 0.06))
+        if not len(_conflicts(grown, cells_xz)):
+            box = grown
+    box = _clear(box, cells_xz, keep=pts[0] if pts else (x, z))
+    if box is None:
+        return None
+    x0, z0, x1, z1 = box
+    name = f"{f.cls}_{key_seed('name', f.object_id) & 0xFFFFFFFF:08x}"
+    return SceneObject(object_id=f.object_id, object_type=f.cls, name=name,
+                       position=((x0 + x1) / 2, y0, (z0 + z1) / 2), size=(x1 - x0, sy, z1 - z0), facing=facing,
+                       colour=c.colour)
+
+
+def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
+    """The Scene of one floor plan (fixtures only; pickupables come with each trajectory)."""
+    n = evidence.scene_num
+    if not evidence.cells:
+        raise SceneError(f"FloorPlan{n}: no trajectory poses to build it from")
+    cells_alfred = np.array(sorted(evidence.cells), float) * GRID
+    fixtures = [o for o in (fit_fixture(f, cells_alfred) for f in evidence.fixtures.values()) if o is not None]
+    for o in fixtures:
+        if o.object_type == "SinkBasin":  # the faucet's basin: ALFRED's `Sink|...|SinkBasin`
+            o.support = o.object_id.rsplit("|", 1)[0] if o.object_id.count("|") == 4 else None
+    xs = [cells_alfred[:, 0].min(), cells_alfred[:, 0].max()] + [v for o in fixtures for v in footprint(o)[0::2]]
+    zs = [cells_alfred[:, 1].min(), cells_alfred[:, 1].max()] + [v for o in fixtures for v in footprint(o)[1::2]]
+    ox = int(math.floor((min(xs) - MARGIN) / GRID))
+    oz = int(math.floor((min(zs) - MARGIN) / GRID))
+    width = GRID * math.ceil((max(xs) + MARGIN) / GRID - ox)
+    depth = GRID * math.ceil((max(zs) + MARGIN) / GRID - oz)
+    nav = np.zeros((int(round(width / GRID)) + 1, int(round(depth / GRID)) + 1), bool)
+    for i, j in evidence.cells:
+        nav[i - ox, j - oz] = True
+    for o in fixtures:
+        o.position = (o.position[0] - ox * GRID, o.position[1], o.position[2] - oz * GRID)
+    start = min(evidence.cells)
+    return Scene(scene_num=n, room_kind=room_kind(n), random_seed=0, width=width, depth=depth,
+                 wall_height=WALL_HEIGHT, navigable=nav, objects=fixtures, appearance=scene_appearance(n),
+                 start_pose=AgentPose((start[0] - ox) * GRID, (start[1] - oz) * GRID, 0, 30),
+                 grid_origin=(ox, oz), slice_counts=dict(SLICE_COUNTS), any_receptacle=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# one trajectory's initial state
+
+
+def _plan_ids(traj: dict) -> list[str]:
+    ids = []
+    for low in traj.get("plan", {}).get("low_actions", []):
+        api = (low or {}).get("api_action") or {}
+        ids += [api[k] for k in ("objectId", "receptacleObjectId") if isinstance(api.get(k), str)]
+    return list(dict.fromkeys(ids))
+
+
+def _receptacle_under(objs: list[SceneObject], x: float, y: float, z: float, skip: SceneObject) -> str | None:
+    """The receptacle holding a point: inside its box (containers, basins) or resting on its
+    surface, the nearest surface height winning."""
+    best, best_d = None, 0.3
+    for r in objs:
+        if r is skip or not r.cls.receptacle:
+            continue
+        s = surface(r)
+        x0, z0, x1, z1, sy, _ = s
+        if not (x0 - 0.08 <= x <= x1 + 0.08 and z0 - 0.08 <= z <= z1 + 0.08):
+            continue
+        bx0, by0, bz0, bx1, by1, bz1 = r.box
+        inside = r.cls.holds == "inside" and by0 - 0.05 <= y <= by1
+        d = 0.0 if inside else (y - sy if -0.1 <= y - sy else math.inf)
+        if r.cls.pickupable:
+            if by0 >= y - 0.005:
+                continue  # a movable receptacle holds only what lies above its bottom
+            d -= 0.01  # a bowl on a counter holds what lies in it, not the counter
+        if d < best_d:
+            best, best_d = r.object_id, d
+    return best
+
+
+def initial_state(floor: Scene, traj: dict, where: str = "traj_data") -> tuple[Scene, AgentPose]:
+    """One trajectory's initial Scene on its floor plan: `object_poses` (objectIds as the plan
+    names them), `object_toggles`, `dirty_and_empty`; and its `init_action` pose."""
+    sd = traj.get("scene") if isinstance(traj, dict) else None
+    if not isinstance(sd, dict):
+        raise SceneError(f"{where}: missing key 'scene'")
+    if sd.get("scene_num") != floor.scene_num:
+        raise SceneError(f"{where}.scene.scene_num: {sd.get('scene_num')!r}, but the floor plan is "
+                         f"FloorPlan{floor.scene_num}")
+    poses = sd.get("object_poses")
+    if not isinstance(poses, list):
+        raise SceneError(f"{where}.scene.object_poses: expected a list")
+    ox, oz = floor.grid_origin[0] * GRID, floor.grid_origin[1] * GRID
+    scene = floor.copy()
+    named = defaultdict(list)  # class -> the plan's objectIds of that class (exact strings to reuse)
+    for oid in _plan_ids(traj):
+        parts = oid.split("|")
+        if len(parts) == 4:
+            named[parts[0]].append(oid)
+    taken = {o.object_id for o in scene.objects}
+    new = []
+    for k, p in enumerate(poses):
+        w = f"{where}.scene.object_poses[{k}]"
+        try:
+            name, pos = p["objectName"], p["position"]
+            x, y, z = float(pos["x"]), float(pos["y"]), float(pos["z"])
+        except (KeyError, TypeError, ValueError):
+            raise SceneError(f"{w}: expected objectName and position {{x, y, z}}") from None
+        cls = pose_class(name)
+        c = cat.CATALOGUE.get(cls)
+        if c is None or not c.pickupable:
+            continue  # a class the simulator does not model (Footstool)
+        oid = format_object_id(cls, x, y, z)
+        for cand in named.get(cls, []):  # THOR's rounding of the id: take the plan's own string
+            if max(abs(a - b) for a, b in zip(parse_object_id(cand, w)[1], (x, y, z))) <= 0.011:
+                oid = cand
+                break
+        if oid in taken:
+            continue  # ALFRED lists some objects twice at one place
+        taken.add(oid)
+        yaw = int(round(float((p.get("rotation") or {}).get("y", 0.0)) / 90)) % 4 * 90
+        sx, sy, sz = c.size
+        if yaw % 180 == 90:
+            sx, sz = sz, sx
+        new.append(SceneObject(object_id=oid, object_type=cls, name=name, position=(x - ox, y, z - oz),
+                               size=(sx, sy, sz), facing=yaw, colour=c.colour))
+    scene.objects = scene.objects + new
+    for o in new:
+        o.parent = _receptacle_under(scene.objects, *o.position, skip=o)
+    # the plan's own word on where its targets start (a pickup's coordinateReceptacleObjectId)
+    by_id = {o.object_id: o for o in scene.objects}
+    for entry in traj.get("plan", {}).get("high_pddl", []):
+        pa = (entry or {}).get("planner_action") or {}
+        src = _coordinate(pa.get("coordinateReceptacleObjectId"), where)
+        target = by_id.get(pa.get("objectId", ""))
+        if pa.get("action") != "PickupObject" or src is None or target is None:
+            continue
+        sx_, sz_ = src[1][0] - ox, src[1][2] - oz
+        cands = [r for r in scene.objects if r.object_type == src[0] and r is not target]
+        if cands:
+            r = min(cands, key=lambda r: (r.position[0] - sx_) ** 2 + (r.position[2] - sz_) ** 2)
+            target.parent = r.object_id
+    for o in scene.objects:  # two bowls each "in" the other: the later link goes
+        seen, r = {o.object_id}, o.parent
+        while r is not None and r in by_id:
+            if r in seen:
+                o.parent = None
+                break
+            seen.add(r)
+            r = by_id[r].parent
+    for k, t in enumerate(sd.get("object_toggles") or []):
+        typ, on = (t or {}).get("objectType"), (t or {}).get("isOn")
+        if not isinstance(typ, str) or not isinstance(on, bool):
+            raise SceneError(f"{where}.scene.object_toggles[{k}]: expected {{objectType, isOn}}")
+        for o in scene.objects:
+            if o.object_type == typ and o.cls.toggleable:
+                o.is_toggled = on
+    scene.dirty_and_empty = bool(sd.get("dirty_and_empty", False))
+    if scene.dirty_and_empty:
+        for o in scene.objects:
+            if o.cls.dirtyable:
+                o.is_dirty = True
+    pose = _pose_of(sd.get("init_action") or {}, f"{where}.scene.init_action")
+    return scene, AgentPose(pose.x - ox, pose.z - oz, pose.rotation, pose.horizon)
+
+
+# ---------------------------------------------------------------------------------------------
+# a root's floor plans, files
+
+
+def iter_split_files(root, split: str) -> Iterator[Path]:
+    """Every `<root>/<split>/<task>/<trial>/traj_data.json`, sorted."""
+    folder = Path(root) / split
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: no such split folder (expected ALFRED's json_2.1.0 layout "
+                                f"<root>/<split>/<task>/<trial>/{TRAJ_FILE})")
+    yield from sorted(folder.glob(f"*/*/{TRAJ_FILE}"))
+
+
+def read_traj(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as e:
+        raise SceneError(f"{path}: not valid JSON ({e})") from None
+
+
+def collect_evidence(root, splits: Iterable[str], scene_nums: Iterable[int] | None = None,
+                     progress=None) -> dict[int, FloorPlanEvidence]:
+    """Each floor plan's evidence from the trajectories of `splits` that may build it (`splits_for`)."""
+    wanted = set(scene_nums) if scene_nums is not None else None
+    out: dict[int, FloorPlanEvidence] = {}
+    for split in splits:
+        for path in iter_split_files(root, split):
+            traj = read_traj(path)
+            num = (traj.get("scene") or {}).get("scene_num")
+            if not isinstance(num, int):
+                raise SceneError(f"{path}: scene.scene_num: expected an int, got {num!r}")
+            if progress is not None:
+                progress.update(1)
+            if split not in splits_for(num) or (wanted is not None and num not in wanted):
+                continue
+            out.setdefault(num, FloorPlanEvidence(num)).add(traj, str(path))
+    return out
+
+
+def scene_to_json(scene: Scene) -> dict:
+    """A Scene as plain JSON (the navigable grid as its cells)."""
+    d = dataclasses.asdict(scene)
+    d["navigable"] = {"shape": list(scene.navigable.shape), "cells": [list(c) for c in scene.navigable_cells()]}
+    return {"format": FORMAT, "scene": d}
+
+
+def scene_from_json(obj: dict, where: str = "scene file") -> Scene:
+    """The Scene `scene_to_json` wrote."""
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        raise SceneError(f"{where}: not a grounded scene file (expected format {FORMAT!r}, got "
+                         f"{obj.get('format') if isinstance(obj, dict) else type(obj).__name__!r})")
+    d = dict(obj["scene"])
+    nav = np.zeros(tuple(d["navigable"]["shape"]), bool)
+    for i, j in d["navigable"]["cells"]:
+        nav[i, j] = True
+    d["navigable"] = nav
+    d["objects"] = [SceneObject(**{k: tuple(v) if isinstance(v, list) else v for k, v in o.items()})
+                    for o in d["objects"]]
+    d["appearance"] = Appearance(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["appearance"].items()})
+    d["start_pose"] = AgentPose(**d["start_pose"])
+    d["structure"] = [tuple(tuple(v) if isinstance(v, list) else v for v in s) for s in d["structure"]]
+    d["grid_origin"] = tuple(d["grid_origin"])
+    return Scene(**d)
+
+
+def scene_file(out_dir, scene_num: int) -> Path:
+    return Path(out_dir) / f"FloorPlan{int(scene_num)}.json"
+
+
+def load_floor_plan(out_dir, scene_num: int) -> Scene:
+    path = scene_file(out_dir, scene_num)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no grounded scene for FloorPlan{scene_num} (build it with "
+                                f"`python -m moca_jax.env alfred-scenes --root ALFRED_ROOT --out {out_dir}`)")
+    return scene_from_json(json.loads(path.read_text()), str(path))
+
+
+__all__ = ["FloorPlanEvidence", "build_floor_plan", "collect_evidence", "fit_fixture", "initial_state",
+           "interaction_target", "iter_split_files", "load_floor_plan", "parse_object_id", "read_traj",
+           "replay_poses", "scene_file", "scene_from_json", "scene_to_json", "splits_for", "AGENT_RADIUS"]
