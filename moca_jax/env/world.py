@@ -336,12 +336,16 @@ class World:
         others += [o for o in self.objects.values() if o.support == r.object_id]
         others += [p for p in pending if p.parent == r.object_id]
         near = near or (self.agent.x, self.agent.z)
+        thor = self.scene.any_receptacle
         for size in (h.size, (h.size[2], h.size[1], h.size[0])):
-            spot = find_place(r, size, others, near=near)
+            spot = find_place(r, size, others, near=near, capacity=not thor)
             if spot is not None:
                 if size is not h.size:
                     h.size = size
                 return spot
+        if thor:  # THOR's forceAction + placeStationary: it goes on the surface even where things crowd
+            x0, z0, x1, z1, y, _ = surface(r)
+            return ((x0 + x1) / 2, y, (z0 + z1) / 2)
         return None
 
     def _move_tree(self, o: SceneObject, spot) -> None:

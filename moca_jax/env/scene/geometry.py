@@ -56,13 +56,14 @@ def footprint(obj: SceneObject) -> tuple[float, float, float, float]:
 
 def find_place(recep: SceneObject, obj_size: tuple[float, float, float], others: list[SceneObject],
                *, near: tuple[float, float] | None = None, rng: random.Random | None = None,
-               step: float = 0.04) -> tuple[float, float, float] | None:
+               step: float = 0.04, capacity: bool = True) -> tuple[float, float, float] | None:
     """A free bottom-centre position for an object of `obj_size` on/in `recep`, or None.
 
     `others` are the receptacle's current contents. Candidates lie on a grid over the surface;
     with `near` the closest free one to that point is taken (the world's deterministic rule),
     with `rng` a random free one (the generator's). Small containers with a capacity (a Mug, a
-    StoveBurner) centre their single content and ignore its footprint.
+    StoveBurner) centre their single content and ignore its footprint. `capacity=False` ignores
+    the class's capacity (THOR has none; the grounded scenes ask for that).
     """
     s = surface(recep)
     if s is None:
@@ -70,7 +71,7 @@ def find_place(recep: SceneObject, obj_size: tuple[float, float, float], others:
     x0, z0, x1, z1, y, max_h = s
     sx, sy, sz = obj_size
     c = recep.cls
-    if c.room(len(others)) <= 0:
+    if capacity and c.room(len(others)) <= 0:
         return None
     if sy > max_h + 1e-6:
         return None

@@ -161,6 +161,8 @@ class FloorPlanEvidence:
     fixtures: dict = dataclasses.field(default_factory=dict)
     trajectories: int = 0
     skipped_classes: dict = dataclasses.field(default_factory=lambda: defaultdict(int))
+    # initial positions of the pickupables the plans act on, outside containers: no fixture may hide them
+    targets: set = dataclasses.field(default_factory=set)
 
     def fixture(self, object_id: str, cls: str, xyz) -> _Fixture:
         f = self.fixtures.get(object_id)
@@ -174,6 +176,7 @@ class FloorPlanEvidence:
         self.trajectories += 1
         self.cells.update((int(round(p.x / GRID)), int(round(p.z / GRID))) for p in poses)
         lows = traj["plan"]["low_actions"]
+        first_touch = {}
         for k, low in enumerate(lows):
             oid = interaction_target(low)
             if oid is None:
@@ -181,6 +184,8 @@ class FloorPlanEvidence:
             cls, xyz = parse_object_id(oid, f"{where}.plan.low_actions[{k}].api_action")
             if is_fixture_class(cls):
                 self.fixture(oid, cls, xyz).touches.append((poses[k], low["api_action"]["action"]))
+            elif cls in cat.CATALOGUE and oid.count("|") == 3:
+                first_touch.setdefault(oid, xyz)
             elif cls not in cat.CATALOGUE:
                 self.skipped_classes[cls] += 1
         # a pickup's source receptacle (the planner's coordinateReceptacleObjectId) holds the object
@@ -194,6 +199,9 @@ class FloorPlanEvidence:
                 continue
             rid = self.resolve(src[0], src[1])
             self.fixture(rid, src[0], src[1]).holds.append(obj[1])
+            if cat.get(src[0]).holds == "inside":
+                first_touch.pop(pa.get("objectId"), None)
+        self.targets.update(first_touch.values())
 
     def resolve(self, cls: str, xyz, tol: float = 0.02) -> str:
         """The known objectId of class `cls` at `xyz` (a planner coordinate), else a new one."""
@@ -301,8 +309,29 @@ def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject | None:
     x0, z0, x1, z1 = box
     name = f"{f.cls}_{key_seed('name', f.object_id) & 0xFFFFFFFF:08x}"
     return SceneObject(object_id=f.object_id, object_type=f.cls, name=name,
-                       position=((x0 + x1) / 2, y0, (z0 + z1) / 2), size=(x1 - x0, sy, z1 - z0), facing=facing,
+                       position=(float(x0 + x1) / 2, float(y0), float(z0 + z1) / 2),
+                       size=(float(x1 - x0), float(sy), float(z1 - z0)), facing=facing,
                        colour=c.colour)
+
+
+def _uncover(fixtures: list[SceneObject], items: list) -> None:
+    """Keep the plans' targets out of the fixtures' boxes (a box drawn around an object hides it):
+    a receptacle's top comes down to an object on a lower shelf, otherwise the footprint gives way."""
+    for o in fixtures:
+        if o.cls.receptacle and o.cls.holds == "inside":
+            continue
+        for x, y, z in items:
+            x0, y0, z0, x1, y1, z1 = o.box
+            if not (x0 + 0.02 < x < x1 - 0.02 and z0 + 0.02 < z < z1 - 0.02 and y0 - 0.02 < y < y1 - 0.03):
+                continue
+            if o.cls.receptacle and y >= 0.25 and y - y0 >= 0.4 * (y1 - y0):
+                o.size = (o.size[0], y - y0, o.size[2])
+                continue
+            box = _clear((x0, z0, x1, z1), np.array([[x, z]]))
+            if box is not None:
+                bx0, bz0, bx1, bz1 = box
+                o.position = ((bx0 + bx1) / 2, o.position[1], (bz0 + bz1) / 2)
+                o.size = (bx1 - bx0, o.size[1], bz1 - bz0)
 
 
 def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
@@ -312,6 +341,7 @@ def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
         raise SceneError(f"FloorPlan{n}: no trajectory poses to build it from")
     cells_alfred = np.array(sorted(evidence.cells), float) * GRID
     fixtures = [o for o in (fit_fixture(f, cells_alfred) for f in evidence.fixtures.values()) if o is not None]
+    _uncover(fixtures, sorted(evidence.targets))
     for o in fixtures:
         if o.object_type == "SinkBasin":  # the faucet's basin: ALFRED's `Sink|...|SinkBasin`
             o.support = o.object_id.rsplit("|", 1)[0] if o.object_id.count("|") == 4 else None
@@ -412,8 +442,9 @@ def initial_state(floor: Scene, traj: dict, where: str = "traj_data") -> tuple[S
         sx, sy, sz = c.size
         if yaw % 180 == 90:
             sx, sz = sz, sx
+        # THOR 2.1's boxes have no lid: ALFRED's experts put into them without opening them
         new.append(SceneObject(object_id=oid, object_type=cls, name=name, position=(x - ox, y, z - oz),
-                               size=(sx, sy, sz), facing=yaw, colour=c.colour))
+                               size=(sx, sy, sz), facing=yaw, colour=c.colour, is_open=cls == "Box"))
     scene.objects = scene.objects + new
     for o in new:
         o.parent = _receptacle_under(scene.objects, *o.position, skip=o)
