@@ -1,0 +1,134 @@
+"""ALFRED-grounded floor plans (moca_jax/env/scene/grounded.py) and the replay of ALFRED's experts
+on them (moca_jax/env/grounded.py): a hand-written trajectory for the pose replay and the fixture
+fitting, then ALFRED's own files (../shared/alfred, skipped without the archive)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from moca_jax.env import Env
+from moca_jax.env.grounded import build_scenes, replay_trajectory
+from moca_jax.env.scene import GRID, SceneError, footprint
+from moca_jax.env.scene import grounded as gs
+
+
+def _low(action, high_idx=0, **api):
+    discrete = {"MoveAhead": "MoveAhead_25", "RotateLeft": "RotateLeft_90", "RotateRight": "RotateRight_90",
+                "LookDown": "LookDown_15", "LookUp": "LookUp_15"}.get(action, action)
+    return {"high_idx": high_idx, "api_action": {"action": action, **api}, "discrete_action": {"action": discrete}}
+
+
+COUNTER = "CounterTop|+00.00|+00.95|+02.00"  # its objectId stands 2 m west of where it is used
+APPLE = "Apple|+01.50|+00.95|+01.60"
+
+
+def hand_traj() -> dict:
+    """Start at (1.0, 0.5) facing +z; walk 3 cells north, turn left (to -x), turn back right, look
+    down, pick up an apple from the counter, put it back."""
+    lows = [_low("MoveAhead"), _low("MoveAhead"), _low("MoveAhead"), _low("RotateLeft"), _low("RotateRight"),
+            _low("LookDown"), _low("PickupObject", 1, objectId=APPLE),
+            _low("PutObject", 2, objectId=APPLE, receptacleObjectId=COUNTER)]
+    pickup = {"action": "PickupObject", "objectId": APPLE,
+              "coordinateObjectId": ["Apple", [6.0, 6.0, 6.4, 6.4, 3.8, 3.8]],
+              "coordinateReceptacleObjectId": ["CounterTop", [0.0, 0.0, 8.0, 8.0, 3.8, 3.8]]}
+    return {
+        "task_type": "pick_and_place_simple",
+        "pddl_params": {"object_target": "Apple", "parent_target": "CounterTop", "mrecep_target": "",
+                        "toggle_target": "", "object_sliced": False},
+        "scene": {"scene_num": 1, "floor_plan": "FloorPlan1", "random_seed": 0, "dirty_and_empty": False,
+                  "init_action": {"action": "TeleportFull", "x": 1.0, "y": 0.9, "z": 0.5, "rotation": 0,
+                                  "horizon": 30},
+                  "object_poses": [{"objectName": "Apple_0a1b2c3d", "position": {"x": 1.5, "y": 0.95, "z": 1.6},
+                                    "rotation": {"x": 0, "y": 0, "z": 0}}],
+                  "object_toggles": []},
+        "plan": {"high_pddl": [{"high_idx": 0, "discrete_action": {"action": "GotoLocation", "args": []},
+                                "planner_action": {"action": "GotoLocation", "location": "loc|4|5|0|45"}},
+                               {"high_idx": 1, "discrete_action": {"action": "PickupObject", "args": ["apple"]},
+                                "planner_action": pickup},
+                               {"high_idx": 2, "discrete_action": {"action": "PutObject", "args": []},
+                                "planner_action": {"action": "PutObject", "objectId": APPLE,
+                                                   "receptacleObjectId": COUNTER}}],
+                 "low_actions": lows},
+    }
+
+
+def test_replay_poses_walk_the_grid_from_init_action():
+    poses = gs.replay_poses(hand_traj())
+    assert len(poses) == 9  # before each of the 8 low actions, then after the last
+    assert [(p.x, p.z) for p in poses[:4]] == [(1.0, 0.5), (1.0, 0.75), (1.0, 1.0), (1.0, 1.25)]  # 0 = +z
+    assert [p.rotation for p in poses[3:6]] == [0, 270, 0]
+    assert poses[6].horizon == 45 and poses[8] == poses[6]  # interactions leave the pose alone
+    bad = hand_traj()
+    bad["scene"]["init_action"]["horizon"] = 20
+    with pytest.raises(SceneError, match="horizon"):
+        gs.replay_poses(bad)
+
+
+def test_fixtures_fit_the_poses_that_use_them():
+    ev = gs.FloorPlanEvidence(1)
+    ev.add(hand_traj())
+    assert ev.cells == {(4, 2), (4, 3), (4, 4), (4, 5)}  # x = 1.0 m; z = 0.5 .. 1.25 m
+    scene = gs.build_floor_plan(ev)
+    counter = scene.object(COUNTER)
+    ox, oz = scene.grid_origin
+    x0, z0, x1, z1 = footprint(counter)
+    # grown from the class prior at x = 0 to hold the apple picked up from it (x 1.5, z 1.6) and
+    # to the point the agent looked at from (1.0, 1.25), 0.6 m ahead at 45 degrees down ...
+    assert x0 <= 0.0 - ox * GRID and x1 >= 1.5 - ox * GRID and z0 <= 1.6 - oz * GRID
+    # ... but never over a navigable cell (the agent stands there)
+    cells = np.argwhere(scene.navigable) * GRID
+    dx = np.maximum(np.maximum(x0 - cells[:, 0], cells[:, 0] - x1), 0)
+    dz = np.maximum(np.maximum(z0 - cells[:, 1], cells[:, 1] - z1), 0)
+    assert np.hypot(dx, dz).min() >= gs.CLEARANCE - 1e-9
+    assert scene.navigable.sum() == 4 and counter.size[1] == pytest.approx(0.95)  # top = what it held
+
+
+def test_hand_written_trajectory_replays_to_its_goal_and_scene_files_round_trip(tmp_path):
+    ev = gs.FloorPlanEvidence(1)
+    ev.add(hand_traj())
+    floor = gs.build_floor_plan(ev)
+    path = tmp_path / "FloorPlan1.json"
+    path.write_text(json.dumps(gs.scene_to_json(floor)))
+    again = gs.load_floor_plan(tmp_path, 1)
+    assert again.objects == floor.objects and (again.navigable == floor.navigable).all()
+    r = replay_trajectory(Env(300), again, hand_traj())
+    assert r["success"] and (r["met"], r["total"]) == (1, 1), r
+
+
+# ---------------------------------------------------------------------------------------------
+# ALFRED's own files
+
+
+def test_valid_unseen_floor_plans_are_built_from_valid_unseen_alone(alfred_valid_root, tmp_path):
+    # the fixture's root holds no train/ folder: reading it would fail
+    assert not (alfred_valid_root / "train").exists()
+    scenes = build_scenes(alfred_valid_root, tmp_path, scene_nums=[424], progress=False)
+    scene = scenes[424]
+    assert scene.unseen and scene.room_kind == "bathroom"
+    ev = gs.collect_evidence(alfred_valid_root, ["valid_unseen", "valid_seen"], [424])[424]
+    assert int(scene.navigable.sum()) == len(ev.cells) > 20
+    assert {o.object_type for o in scene.objects} >= {"CounterTop", "SinkBasin", "Faucet", "Toilet"}
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert index["floor_plans"]["FloorPlan424"]["splits"] == ["valid_unseen"]
+    assert gs.load_floor_plan(tmp_path, 424).objects == scene.objects
+
+
+@pytest.mark.parametrize("scene_num", [16, 207])
+def test_real_valid_seen_trajectories_replay_to_their_goal_conditions(alfred_valid_root, scene_num):
+    # built from valid_seen's own files (train is not in the fixture): every trajectory of these
+    # two floor plans (a kitchen: heat, cool, clean, movable receptacle; a living room) succeeds
+    ev = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [scene_num])[scene_num]
+    floor = gs.build_floor_plan(ev)
+    env = Env(300)
+    done = 0
+    for path in gs.iter_split_files(alfred_valid_root, "valid_seen"):
+        traj = gs.read_traj(path)
+        if traj["scene"]["scene_num"] != scene_num:
+            continue
+        r = replay_trajectory(env, floor, traj, str(path))
+        assert r["success"], (path, r)
+        done += 1
+    assert done == ev.trajectories >= 5
