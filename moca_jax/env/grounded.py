@@ -14,6 +14,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 from moca_jax import alfred_spec as spec
 from moca_jax.env.env import Env
 from moca_jax.env.scene import grounded as gs
@@ -80,6 +82,10 @@ def failure_category(error: str, env: Env | None = None, target: str | None = No
         return "microwave open"
     if "in the agent's hand" in e:
         return "target held"
+    if "hidden behind" in e:
+        return "target not visible: hidden behind other objects"
+    if "outside the field" in e:
+        return "target not visible: outside the field of view"
     if "not visible" in e or "Bad interact mask" in e:
         return "target not visible"
     return "other: " + e.split(":")[0][:60]
@@ -142,7 +148,20 @@ def _why_unseen(env: Env, target: str) -> str:
         return f"{target} is inside a closed receptacle"
     if w.is_held(target):
         return f"{target} is in the agent's hand"
-    return f"{target} is not visible (no pixel in the frame; {w.distance(target):.2f} m away)"
+    where = "hidden behind other objects" if _in_view(env, target) else "outside the field of view"
+    return f"{target} is not visible ({where}; {w.distance(target):.2f} m away)"
+
+
+def _in_view(env: Env, target: str) -> bool:
+    """Does any corner of the target's box project into the frame (then something hides it)?"""
+    o = env.world.objects[target]
+    C, R = env.renderer.camera(env.world.agent)
+    x0, y0, z0, x1, y1, z1 = o.box
+    corners = np.array([[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)])
+    p = (corners - C) @ R.T
+    half = np.tan(np.radians(env.fov) / 2)
+    ok = (p[:, 2] > 0.05) & (np.abs(p[:, 0]) <= half * p[:, 2]) & (np.abs(p[:, 1]) <= half * p[:, 2])
+    return bool(ok.any())
 
 
 def _category(err: str, env: Env, target: str | None) -> str:

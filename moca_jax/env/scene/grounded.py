@@ -161,7 +161,7 @@ class FloorPlanEvidence:
     fixtures: dict = dataclasses.field(default_factory=dict)
     trajectories: int = 0
     skipped_classes: dict = dataclasses.field(default_factory=lambda: defaultdict(int))
-    # initial positions of the pickupables the plans act on, outside containers: no fixture may hide them
+    # (x, y, z, source receptacle) of the pickupables the plans act on: no other fixture may hide them
     targets: set = dataclasses.field(default_factory=set)
 
     def fixture(self, object_id: str, cls: str, xyz) -> _Fixture:
@@ -185,7 +185,7 @@ class FloorPlanEvidence:
             if is_fixture_class(cls):
                 self.fixture(oid, cls, xyz).touches.append((poses[k], low["api_action"]["action"]))
             elif cls in cat.CATALOGUE and oid.count("|") == 3:
-                first_touch.setdefault(oid, xyz)
+                first_touch.setdefault(oid, (*xyz, None))
             elif cls not in cat.CATALOGUE:
                 self.skipped_classes[cls] += 1
         # a pickup's source receptacle (the planner's coordinateReceptacleObjectId) holds the object
@@ -199,8 +199,8 @@ class FloorPlanEvidence:
                 continue
             rid = self.resolve(src[0], src[1])
             self.fixture(rid, src[0], src[1]).holds.append(obj[1])
-            if cat.get(src[0]).holds == "inside":
-                first_touch.pop(pa.get("objectId"), None)
+            if pa.get("objectId") in first_touch:
+                first_touch[pa["objectId"]] = (*first_touch[pa["objectId"]][:3], rid)
         self.targets.update(first_touch.values())
 
     def resolve(self, cls: str, xyz, tol: float = 0.02) -> str:
@@ -228,16 +228,16 @@ def _conflicts(box, cells_xz: np.ndarray, clearance: float = CLEARANCE) -> np.nd
     return cells_xz[dx * dx + dz * dz < clearance ** 2]
 
 
-def _clear(box, cells_xz: np.ndarray, keep=None):
+def _clear(box, cells_xz: np.ndarray, keep=None, clearance: float = CLEARANCE):
     """Shrink a box until no navigable cell is within CLEARANCE: each conflicting cell is cut off
     on the side that keeps the most area (and `keep`, a point that must stay inside, if possible)."""
     box = list(box)
     for _ in range(64):
-        bad = _conflicts(box, cells_xz)
+        bad = _conflicts(box, cells_xz, clearance)
         if not len(bad):
             return tuple(box)
         cx, cz = bad[0]
-        options = [(0, cx + CLEARANCE), (2, cx - CLEARANCE), (1, cz + CLEARANCE), (3, cz - CLEARANCE)]
+        options = [(0, cx + clearance), (2, cx - clearance), (1, cz + clearance), (3, cz - clearance)]
         best, best_area = None, -1.0
         for side, v in options:
             b = list(box)
@@ -279,9 +279,9 @@ def _vertical(cls: cat.ObjectClass, y_id: float, holds: list) -> tuple[float, fl
         y0 = 0.0
     else:
         y0 = max(y_id - sy / 2, 0.0)
-    if ys:  # its contents rest inside it
+    if ys:  # its contents rest inside it, and a top far above them would hide them from above
         y0 = min(y0, max(min(ys) - 0.04, 0.0))
-        sy = max(sy, max(ys) + 0.1 - y0)
+        sy = min(max(sy, max(ys) + 0.15 - y0), max(ys) + 0.35 - y0)
     return y0, sy
 
 
@@ -314,17 +314,37 @@ def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject | None:
                        colour=c.colour)
 
 
-def _uncover(fixtures: list[SceneObject], items: list) -> None:
-    """Keep the plans' targets out of the fixtures' boxes (a box drawn around an object hides it):
-    a receptacle's top comes down to an object on a lower shelf, otherwise the footprint gives way."""
+def _carve_basins(fixtures: list[SceneObject]) -> None:
+    """A counter's box may not cover the sink basin set into it (its top would hide the basin)."""
+    basins = [o for o in fixtures if o.object_type in ("SinkBasin", "BathtubBasin", "StoveBurner")]
     for o in fixtures:
-        if o.cls.receptacle and o.cls.holds == "inside":
+        if o.object_type not in LARGE or o.object_type == "BathtubBasin":
             continue
-        for x, y, z in items:
-            x0, y0, z0, x1, y1, z1 = o.box
-            if not (x0 + 0.02 < x < x1 - 0.02 and z0 + 0.02 < z < z1 - 0.02 and y0 - 0.02 < y < y1 - 0.03):
+        for b in basins:
+            bx0, bz0, bx1, bz1 = footprint(b)
+            x0, z0, x1, z1 = footprint(o)
+            if b.object_type == "StoveBurner" or not (bx0 < x1 and x0 < bx1 and bz0 < z1 and z0 < bz1):
                 continue
-            if o.cls.receptacle and y >= 0.25 and y - y0 >= 0.4 * (y1 - y0):
+            half = max(bx1 - bx0, bz1 - bz0) / 2
+            box = _clear((x0, z0, x1, z1), np.array([[(bx0 + bx1) / 2, (bz0 + bz1) / 2]]), clearance=half)
+            if box is not None:
+                o.position = ((box[0] + box[2]) / 2, o.position[1], (box[1] + box[3]) / 2)
+                o.size = (box[2] - box[0], o.size[1], box[3] - box[1])
+
+
+def _uncover(fixtures: list[SceneObject], items: list) -> None:
+    """Keep the plans' targets out of the boxes of fixtures they are not in (a box drawn around an
+    object hides it): a top's height comes down to an object on a lower shelf, otherwise the
+    footprint gives way."""
+    for o in fixtures:
+        container = o.cls.receptacle and o.cls.holds == "inside"
+        for x, y, z, source in items:
+            if source == o.object_id:
+                continue
+            x0, y0, z0, x1, y1, z1 = o.box
+            if not (x0 - 0.05 < x < x1 + 0.05 and z0 - 0.05 < z < z1 + 0.05 and y0 - 0.02 < y < y1 - 0.03):
+                continue
+            if o.cls.receptacle and not container and y >= 0.25 and y - y0 >= 0.4 * (y1 - y0):
                 o.size = (o.size[0], y - y0, o.size[2])
                 continue
             box = _clear((x0, z0, x1, z1), np.array([[x, z]]))
@@ -341,7 +361,8 @@ def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
         raise SceneError(f"FloorPlan{n}: no trajectory poses to build it from")
     cells_alfred = np.array(sorted(evidence.cells), float) * GRID
     fixtures = [o for o in (fit_fixture(f, cells_alfred) for f in evidence.fixtures.values()) if o is not None]
-    _uncover(fixtures, sorted(evidence.targets))
+    _carve_basins(fixtures)
+    _uncover(fixtures, sorted(evidence.targets, key=lambda t: (t[:3], t[3] or "")))
     for o in fixtures:
         if o.object_type == "SinkBasin":  # the faucet's basin: ALFRED's `Sink|...|SinkBasin`
             o.support = o.object_id.rsplit("|", 1)[0] if o.object_id.count("|") == 4 else None
