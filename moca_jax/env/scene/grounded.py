@@ -295,6 +295,13 @@ def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject | None:
     sx, sz = (c.size[2], c.size[0]) if facing % 180 == 90 else (c.size[0], c.size[2])
     y0, sy = _vertical(c, y_id, f.holds)
     box = (x - sx / 2, z - sz / 2, x + sx / 2, z + sz / 2)
+    if c.receptacle and c.holds == "inside" and f.holds and f.touches:
+        # its contents sit just behind its open front (seen through it), not deep in a prior box
+        axis, sign = {0: (1, 1), 90: (0, 1), 180: (1, -1), 270: (0, -1)}[facing]
+        front = max(sign * p[2 * axis] for p in f.holds) + 0.1
+        depth = sz if axis == 1 else sx
+        lo_hi = sorted((sign * front, sign * (front - depth)))
+        box = (box[0], lo_hi[0], box[2], lo_hi[1]) if axis == 1 else (lo_hi[0], box[1], lo_hi[1], box[3])
     pts = [(p[0], p[2]) for p in f.holds]
     if f.cls in LARGE:
         top = y0 + sy * (c.surface_frac if c.receptacle else 1.0)
