@@ -484,10 +484,10 @@ def initial_state(floor: Scene, traj: dict, where: str = "traj_data") -> tuple[S
         target = by_id.get(pa.get("objectId", ""))
         if pa.get("action") != "PickupObject" or src is None or target is None:
             continue
-        sx_, sz_ = src[1][0] - ox, src[1][2] - oz
         cands = [r for r in scene.objects if r.object_type == src[0] and r is not target]
-        if cands:
-            r = min(cands, key=lambda r: (r.position[0] - sx_) ** 2 + (r.position[2] - sz_) ** 2)
+        if cands:  # by objectId position: a fitted box may have moved from it
+            r = min(cands, key=lambda r: sum((a - b) ** 2 for a, b in zip(parse_object_id(r.object_id, where)[1],
+                                                                          src[1])))
             target.parent = r.object_id
     for o in scene.objects:  # two bowls each "in" the other: the later link goes
         seen, r = {o.object_id}, o.parent
