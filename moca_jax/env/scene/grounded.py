@@ -163,6 +163,7 @@ class FloorPlanEvidence:
     skipped_classes: dict = dataclasses.field(default_factory=lambda: defaultdict(int))
     # (x, y, z, source receptacle) of the pickupables the plans act on: no other fixture may hide them
     targets: set = dataclasses.field(default_factory=set)
+    sources: list = dataclasses.field(default_factory=list)  # pickups' source receptacles, resolved at build
 
     def fixture(self, object_id: str, cls: str, xyz) -> _Fixture:
         f = self.fixtures.get(object_id)
@@ -197,18 +198,24 @@ class FloorPlanEvidence:
             obj = _coordinate(pa.get("coordinateObjectId"), f"{where}.plan.high_pddl[{h}]")
             if src is None or obj is None or not is_fixture_class(src[0]):
                 continue
-            rid = self.resolve(src[0], src[1])
-            self.fixture(rid, src[0], src[1]).holds.append(obj[1])
-            if pa.get("objectId") in first_touch:
-                first_touch[pa["objectId"]] = (*first_touch[pa["objectId"]][:3], rid)
+            self.sources.append((src[0], src[1], obj[1], pa.get("objectId")))
         self.targets.update(first_touch.values())
 
-    def resolve(self, cls: str, xyz, tol: float = 0.02) -> str:
-        """The known objectId of class `cls` at `xyz` (a planner coordinate), else a new one."""
-        for oid, f in self.fixtures.items():
-            if f.cls == cls and max(abs(a - b) for a, b in zip(f.xyz, xyz)) <= tol:
-                return oid
-        return format_object_id(cls, *xyz)
+    def resolve_sources(self, tol: float = 0.5) -> None:
+        """Give each pickup's source (a class and a planner coordinate, which for a basin is not its
+        objectId's position) to the nearest known fixture of its class within `tol`, else a new one;
+        its target's entry in `targets` names it."""
+        for cls, xyz, held, oid in self.sources:
+            known = [f for f in self.fixtures.values() if f.cls == cls]
+            near = min(known, key=lambda f: math.dist(f.xyz, xyz), default=None)
+            f = near if near is not None and math.dist(near.xyz, xyz) <= tol else \
+                self.fixture(format_object_id(cls, *xyz), cls, xyz)
+            f.holds.append(held)
+            for t in [t for t in self.targets if t[3] is None and oid and
+                      math.dist(t[:3], parse_object_id(oid, "objectId")[1]) < 1e-6]:
+                self.targets.discard(t)
+                self.targets.add((*t[:3], f.object_id))
+        self.sources = []
 
 
 def _facing(fx: float, fz: float, touches) -> int:
@@ -364,6 +371,7 @@ def _uncover(fixtures: list[SceneObject], items: list) -> None:
 def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
     """The Scene of one floor plan (fixtures only; pickupables come with each trajectory)."""
     n = evidence.scene_num
+    evidence.resolve_sources()
     if not evidence.cells:
         raise SceneError(f"FloorPlan{n}: no trajectory poses to build it from")
     cells_alfred = np.array(sorted(evidence.cells), float) * GRID
@@ -405,22 +413,23 @@ def _plan_ids(traj: dict) -> list[str]:
 
 def _receptacle_under(objs: list[SceneObject], x: float, y: float, z: float, skip: SceneObject) -> str | None:
     """The receptacle holding a point: inside its box (containers, basins) or resting on its
-    surface, the nearest surface height winning."""
+    surface, the nearest surface height winning; a movable receptacle (a cup, a bowl) first."""
+    vol = skip.size[0] * skip.size[1] * skip.size[2]
     best, best_d = None, 0.3
     for r in objs:
         if r is skip or not r.cls.receptacle:
             continue
-        s = surface(r)
-        x0, z0, x1, z1, sy, _ = s
+        x0, z0, x1, z1, sy, _ = surface(r)
         if not (x0 - 0.08 <= x <= x1 + 0.08 and z0 - 0.08 <= z <= z1 + 0.08):
             continue
         bx0, by0, bz0, bx1, by1, bz1 = r.box
         inside = r.cls.holds == "inside" and by0 - 0.05 <= y <= by1
-        d = 0.0 if inside else (y - sy if -0.1 <= y - sy else math.inf)
+        d = 0.0 if inside else (abs(y - sy) if y - sy >= -0.1 else math.inf)
         if r.cls.pickupable:
-            if by0 >= y - 0.005:
-                continue  # a movable receptacle holds only what lies above its bottom
-            d -= 0.01  # a bowl on a counter holds what lies in it, not the counter
+            # THOR's pivots put a spoon in a cup at the cup's own height: the larger one holds
+            if y < by0 - 0.02 or (y <= by0 + 0.02 and r.size[0] * r.size[1] * r.size[2] <= vol):
+                continue
+            d = min(d, abs(y - by0)) - 0.05
         if d < best_d:
             best, best_d = r.object_id, d
     return best
