@@ -292,15 +292,19 @@ def _vertical(cls: cat.ObjectClass, y_id: float, holds: list) -> tuple[float, fl
     return y0, sy
 
 
-def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject | None:
+def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject:
     """A fixture's SceneObject (ALFRED's coordinates): the class prior at its objectId position,
     grown to hold what was picked up from it and (large furniture) to where the agent looked when
-    using it, kept CLEARANCE away from every navigable cell. None when no box fits there."""
+    using it, kept CLEARANCE away from every navigable cell (where no box fits, a small one as far
+    from the cells as it gets)."""
     c = cat.get(f.cls)
     x, y_id, z = f.xyz
     facing = _facing(x, z, f.touches)
     sx, sz = (c.size[2], c.size[0]) if facing % 180 == 90 else (c.size[0], c.size[2])
     y0, sy = _vertical(c, y_id, f.holds)
+    if f.cls == "SinkBasin" and f.touches:  # its objectId is the sink's: the basin is where the agent looked
+        gaze = np.array([_gaze_point(p, y0 + sy) for p, _ in f.touches])
+        x, z = float(np.median(gaze[:, 0])), float(np.median(gaze[:, 1]))
     box = (x - sx / 2, z - sz / 2, x + sx / 2, z + sz / 2)
     if c.receptacle and c.holds == "inside" and f.holds and f.touches:
         # its contents sit just behind its open front (seen through it), not deep in a prior box
@@ -317,9 +321,13 @@ def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject | None:
         grown = (min(box[0], px - 0.06), min(box[1], pz - 0.06), max(box[2], px + 0.06), max(box[3], pz + 0.06))
         if not len(_conflicts(grown, cells_xz)):
             box = grown
-    box = _clear(box, cells_xz, keep=pts[0] if pts else (x, z))
-    if box is None:
-        return None
+    cleared = _clear(box, cells_xz, keep=pts[0] if pts else (x, z))
+    if cleared is None:  # squeezed between cells: a small box where it is farthest from them
+        gx, gz = np.meshgrid(np.linspace(box[0], box[2], 9), np.linspace(box[1], box[3], 9))
+        cand = np.stack([gx.ravel(), gz.ravel()], 1)
+        far = cand[np.argmax([np.min(np.hypot(*(cells_xz - c).T)) for c in cand])]
+        cleared = (far[0] - 0.08, far[1] - 0.08, far[0] + 0.08, far[1] + 0.08)
+    box = cleared
     x0, z0, x1, z1 = box
     name = f"{f.cls}_{key_seed('name', f.object_id) & 0xFFFFFFFF:08x}"
     return SceneObject(object_id=f.object_id, object_type=f.cls, name=name,
