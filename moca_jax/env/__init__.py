@@ -8,6 +8,7 @@ Layers, each usable alone:
   render   Renderer: egocentric RGB + instance ids
   tasks    Task, goal_conditions_met (ALFRED's counts), subgoal_satisfied
   env      Env (docs/contracts.md §2), iter_trajectory_frames
+  grounded ALFRED's own trajectories on their rebuilt floor plans (alfred-scenes, alfred-replay)
 
 This package imports nothing of the project but `moca_jax.alfred_spec`.
 """

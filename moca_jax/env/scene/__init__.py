@@ -14,7 +14,8 @@ The package:
   procedural.py  the procedural layout generator: generate_scene(scene_num, seed)
   handbuilt.py   a Scene from a list of objects (tests, and loaders that know their objects)
   alfred.py      ALFRED's traj_data `scene` dict, both ways (scene_to_alfred, scene_from_alfred)
-A second builder (the ALFRED-grounded floor plans) goes beside procedural.py.
+  grounded.py    ALFRED's own floor plans rebuilt from its trajectory files, and each trajectory's
+                 initial state on them (build_floor_plan, initial_state)
 """
 
 from moca_jax.env.scene.alfred import AGENT_Y, agent_pose_from_alfred, scene_from_alfred, scene_to_alfred

@@ -1,7 +1,7 @@
 """ALFRED's traj_data `scene` dict, both ways: `scene_to_alfred(scene)` writes one, and
 `scene_from_alfred(dict)` rebuilds the exact initial Scene from it (the procedural floor plan of
 `scene_num` and `random_seed`, then `object_poses`, `object_toggles`, `dirty_and_empty` and
-`init_action`). The ALFRED-grounded scenes will be a second builder beside `procedural.py`."""
+`init_action`). ALFRED's own scene dicts go to the grounded floor plans instead (grounded.py)."""
 
 from __future__ import annotations
 
@@ -80,7 +80,8 @@ def scene_from_alfred(scene_dict: dict, where: str = "scene") -> Scene:
     if names and not any(n in by_name for n in names):
         raise SceneError(f"{where}.object_poses: none of its {len(names)} objects (e.g. {names[0]!r}) exist in "
                          f"the simulator's {scene.floor_plan} with random_seed {seed}; this scene dict was not "
-                         f"written by this simulator (AI2-THOR scenes from ALFRED's own files are not loadable yet)")
+                         f"written by this simulator (ALFRED's own trajectories run on the rebuilt floor plans: "
+                         f"moca_jax.env.grounded.reset_grounded, `python -m moca_jax.env alfred-replay`)")
     listed = set()
     moved = []
     for k, p in enumerate(poses):
