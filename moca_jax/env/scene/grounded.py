@@ -48,6 +48,8 @@ SLICE_COUNTS = {"Apple": 3, "Tomato": 7, "Bread": 9, "Lettuce": 8, "Potato": 9, 
 # Furniture whose objectId is far from the part touched: grown towards where the agent looked.
 LARGE = ("CounterTop", "DiningTable", "CoffeeTable", "SideTable", "Shelf", "Sofa", "ArmChair", "TVStand",
          "Bed", "Desk", "Dresser", "BathtubBasin", "Ottoman", "Toilet")
+# Appliances whose objectId height is their base on the counter (a microwave's content sits above it).
+ON_COUNTER = ("Microwave", "CoffeeMachine", "Toaster")
 GAZE_RANGE = (0.35, 1.2)  # m: how far ahead the agent's gaze point may lie
 NAV_ACTIONS = {"MoveAhead": None, "RotateLeft": -90, "RotateRight": 90, "LookUp": -15, "LookDown": 15}
 UNSEEN_SPLIT = "valid_unseen"
@@ -284,6 +286,8 @@ def _vertical(cls: cat.ObjectClass, y_id: float, holds: list) -> tuple[float, fl
         return max(top - sy, 0.0), sy
     if cls.on_floor and y_id < 0.3:
         y0 = 0.0
+    elif cls.name in ON_COUNTER:
+        y0 = y_id
     else:
         y0 = max(y_id - sy / 2, 0.0)
     if ys:  # its contents rest inside it, and a top far above them would hide them from above
