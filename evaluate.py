@@ -7,6 +7,11 @@
 
 Results go to <run>/eval/ (or --out): one JSON line per episode as it finishes (so an
 interrupted evaluation resumes where it stopped), results.json, and optional videos/actions.
+
+Several processes (on one machine or on hosts sharing the output folder) split the episodes:
+start the same command in each with --distributed and JAX_COORDINATOR_ADDRESS=host:port,
+JAX_NUM_PROCESSES=N, JAX_PROCESS_ID=i. Process i appends to <split>.part<i>.jsonl (process 0 to
+<split>.jsonl), process 0 prints the merged table; restart all of them to resume a killed run.
 """
 
 from __future__ import annotations
@@ -50,6 +55,10 @@ def parse_args(argv=None):
                    help="write the first K episodes as videos (frames, instruction, action, class, mask)")
     p.add_argument("--video-format", choices=("gif", "mp4"), default="gif",
                    help="the videos' format (default gif; mp4 is smaller for long episodes)")
+    p.add_argument("--distributed", action="store_true",
+                   help="one of several processes that split the episodes (jax.distributed: see above)")
+    p.add_argument("--distributed-timeout", type=int, default=300, metavar="S",
+                   help="with --distributed: seconds every process may take to reach the coordinator")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
 
@@ -60,7 +69,16 @@ def main(argv=None) -> int:
     from moca_jax.data.schema import DataError
     from moca_jax.evaluation import export, report, runner
 
+    primary = True
     try:
+        if args.distributed:
+            from moca_jax.training import sharding
+
+            try:
+                sharding.initialize_distributed(True, timeout_s=args.distributed_timeout)
+            except sharding.DistributedError as e:
+                raise runner.EvalError(str(e)) from None
+            primary = sharding.is_primary()
         if args.agent == "model":
             if not args.run:
                 raise runner.EvalError("--agent model needs --run RUN_DIR (or use --agent expert/random)")
@@ -90,13 +108,15 @@ def main(argv=None) -> int:
             cfg, run_dir=args.run, agent=args.agent, data_root=args.data, splits=splits,
             out_dir=args.out, workers=args.workers, subgoals=args.subgoals,
             batch_episodes=args.batch_episodes, which=args.which, video=args.video,
-            video_format=args.video_format,
-            fresh=args.fresh, progress=not args.no_progress)
+            video_format=args.video_format, fresh=args.fresh, progress=not args.no_progress,
+            distributed=args.distributed)
     except (ConfigError, DataError, runner.EvalError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out_dir = Path(args.out) if args.out else runner.default_out_dir(args.run, args.data or cfg.data.root,
                                                                      args.agent)
+    if not primary:  # process 0 prints the merged results
+        return 0
     name = Path(args.run).name if args.run else args.agent
     print(report.format_report(results, name))
     if args.export_actions:

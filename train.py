@@ -39,7 +39,10 @@ vocab.json, metrics.jsonl and checkpoints/{{latest,best_seen,best_unseen}}. Runn
 command again resumes from checkpoints/latest and gives the same result as an uninterrupted run;
 a different config is refused (use --fresh or another --run-dir). `--list-keys` prints every
 config key with its default. Multi-host: start one process per host with --distributed (or set
-JAX_COORDINATOR_ADDRESS=host:port, JAX_NUM_PROCESSES, JAX_PROCESS_ID; SLURM is detected)."""
+JAX_COORDINATOR_ADDRESS=host:port, JAX_NUM_PROCESSES, JAX_PROCESS_ID; SLURM is detected); only
+process 0 writes the run folder, and a killed run is resumed by starting all of them again:
+  JAX_COORDINATOR_ADDRESS=127.0.0.1:5432 JAX_NUM_PROCESSES=2 JAX_PROCESS_ID=0 python train.py --distributed ... &
+  JAX_COORDINATOR_ADDRESS=127.0.0.1:5432 JAX_NUM_PROCESSES=2 JAX_PROCESS_ID=1 python train.py --distributed ..."""
     p = argparse.ArgumentParser(
         prog="train.py", description=__doc__, epilog=epilog,
         formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -55,7 +58,10 @@ JAX_COORDINATOR_ADDRESS=host:port, JAX_NUM_PROCESSES, JAX_PROCESS_ID; SLURM is d
     p.add_argument("--prepare-only", action="store_true",
                    help="build the data, encoder and features, then stop")
     p.add_argument("--distributed", action="store_true",
-                   help="call jax.distributed.initialize() (multi-host data parallel)")
+                   help="call jax.distributed.initialize() (multi-host data parallel; see the epilog)")
+    p.add_argument("--distributed-timeout", type=int, default=300, metavar="S",
+                   help="with several processes: seconds every process may take to reach the coordinator "
+                        "(and to wait for the others at exit) before it stops with an error (default 300)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--list-keys", action="store_true",
                    help="print every config key with its default value and exit")
@@ -115,25 +121,31 @@ def main(argv: list[str] | None = None) -> int:
     from moca_jax import pipeline
     from moca_jax.training import loop, sharding
 
-    sharding.initialize_distributed(True if args.distributed else None)
     try:
+        # before JAX's first compile (joining compiles a check): JAX decides at it whether to cache
+        sharding.enable_compilation_cache(cfg.train.compilation_cache)
+        sharding.initialize_distributed(True if args.distributed else None, timeout_s=args.distributed_timeout)
+        primary = sharding.is_primary()  # with several processes only process 0 reports
         if args.prepare_only:
-            prepared = pipeline.prepare(cfg, progress=not args.no_progress)
-            print(prepared.summary())
+            prepared = loop.prepare_once(cfg, progress=not args.no_progress)
+            if primary:
+                print(prepared.summary())
             return 0
         if not args.fresh:
             done = finished_message(cfg, loop.run_dir_for(cfg, args.run_dir))
             if done:
-                print(done)
+                if primary:
+                    print(done)
                 return 0
         run_dir = loop.train(cfg, args.run_dir, progress=not args.no_progress, fresh=args.fresh)
-    except (ConfigError, DataError, pipeline.PipelineError, loop.ResumeError) as e:
+    except (ConfigError, DataError, pipeline.PipelineError, loop.ResumeError, sharding.DistributedError) as e:
         # DataError: a feature file or trajectory found bad mid-run (FeatureError included)
         print(f"train.py: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
-    print(f"run folder: {run_dir}")
+    if primary:
+        print(f"run folder: {run_dir}")
     return 0
 
 

@@ -5,7 +5,8 @@
 
 Episodes are the split file's entries (one per annotation, `(task, repeat_idx)`), in file order.
 They are cut into groups of `eval.batch_episodes` that step in lockstep; groups go to `workers`
-spawned processes (each builds its agent and envs once). Only this process writes the results:
+spawned processes (each builds its agent and envs once). Only this process writes the results
+(with `distributed=True`, several such processes share the groups, each with its own files):
 `<out>/<split>.jsonl` (and `<split>.subgoals.jsonl`), appended, flushed and fsynced per group,
 so a killed evaluation resumes where it stopped and no episode is lost, duplicated or dropped.
 `<out>/eval_meta.json` pins what produced the lines (agent, run, eval settings): resuming with
@@ -25,7 +26,7 @@ from typing import Any, Iterable, Sequence
 
 from moca_jax.config import Config, ConfigError, apply_overrides, from_dict, read_config_json, to_dict
 from moca_jax.evaluation import metrics
-from moca_jax.evaluation.store import ResultsLog, task_key
+from moca_jax.evaluation.store import SplitLogs, task_key
 from moca_jax.util import progress_bar, write_json
 
 AGENTS = ("model", "expert", "expert_ocl", "random")
@@ -307,19 +308,61 @@ def _chunks(items: list[WorkItem], n: int) -> list[list[WorkItem]]:
     return [items[i:i + n] for i in range(0, len(items), n)]
 
 
+@dataclasses.dataclass(frozen=True)
+class _Processes:
+    """This process's place among the processes of a multi-process evaluation (`jax.distributed`,
+    joined by the caller): they share one output folder, each runs every `count`-th group."""
+
+    index: int = 0
+    count: int = 1
+
+    @classmethod
+    def joined(cls) -> "_Processes":
+        import jax
+
+        if not jax.distributed.is_initialized():
+            raise EvalError("distributed=True needs jax.distributed joined first "
+                            "(moca_jax.training.sharding.initialize_distributed; evaluate.py --distributed)")
+        return cls(jax.process_index(), jax.process_count())
+
+    def barrier(self, name: str, timeout_s: int) -> None:
+        if self.count > 1:
+            from moca_jax.training import sharding
+
+            try:
+                sharding.barrier(name, timeout_s)
+            except sharding.DistributedError as e:
+                raise EvalError(str(e)) from None
+
+
+# How long the processes of a distributed evaluation wait for each other: a share of the episodes
+# may take hours; a peer that dies meanwhile ends the others through JAX's heartbeat, much sooner.
+SHARE_TIMEOUT_S = 24 * 3600
+START_TIMEOUT_S = 600  # loading the logs and checking the first episode, in every process
+
+
 def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: str = "model",
              data_root: str | os.PathLike | None = None, splits: Iterable[str] = ("valid_seen", "valid_unseen"),
              out_dir: str | os.PathLike | None = None, workers: int | None = None,
              subgoals: bool = False, batch_episodes: int | None = None, which: str = "best_seen",
              video: int = 0, video_format: str = "gif", fresh: bool = False, progress: bool = True,
-             env_factory: str = "moca_jax.env:Env", _stop_after_groups: int | None = None) -> dict:
+             env_factory: str = "moca_jax.env:Env", distributed: bool = False,
+             _stop_after_groups: int | None = None) -> dict:
     """Evaluate an agent on splits; returns {split: {"all": metrics, "<task_type>": metrics,
     ["subgoals": {subgoal_type: metrics}]}} (docs/contracts.md §7) and writes results.json.
 
     `env_factory` ("module:callable", called with frame_size=...) makes each worker's envs; it is
     a name, not an object, so that spawned workers can import it. `_stop_after_groups` stops
     after that many groups (tests simulate a kill with it).
+
+    `distributed=True` (after `jax.distributed` was joined, e.g. by `evaluate.py --distributed`):
+    every process calls this with the same arguments; they cut the episodes not yet done into the
+    same lockstep groups as one process would, process i runs groups i, i+N, ... and appends to its
+    own file (store.SplitLogs), and process 0 writes eval_meta.json and results.json. So the results
+    equal a one-process run's, and a killed run resumes (with any number of processes) without
+    losing or repeating an episode. Every process returns the merged results.
     """
+    procs = _Processes.joined() if distributed else _Processes()
     if agent not in AGENTS:
         raise EvalError(f"unknown agent {agent!r}; expected one of {', '.join(AGENTS)}")
     if video_format not in ("gif", "mp4"):
@@ -345,17 +388,20 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
     meta = _fingerprint(cfg, agent, str(run_dir) if run_dir else None, which)
     _check_meta(out_dir, meta, fresh)
 
-    # work: every (split, episode[, subgoal]) not yet in its log
-    logs: dict[tuple[str, bool], ResultsLog] = {}
+    # work: every (split, episode[, subgoal]) not yet in its logs. Every process reads them all here,
+    # while none writes (a barrier follows), so all cut the same groups.
+    logs: dict[tuple[str, bool], SplitLogs] = {}
+    expected: dict[tuple[str, bool], set] = {}
     pending: list[list[WorkItem]] = []
     video_keys: list = []
     for split in splits:
         episodes = list_episodes(data_root, cfg.data.splits_file, split, cfg.eval.max_episodes)
         for sub in [False, True] if subgoals else [False]:
-            log = logs[(split, sub)] = ResultsLog(out_dir / f"{split}{'.subgoals' if sub else ''}.jsonl")
+            log = logs[(split, sub)] = SplitLogs(out_dir, f"{split}{'.subgoals' if sub else ''}")
             done = {} if fresh else log.load()
             items = (_subgoal_work(data_root, split, episodes) if sub
                      else [WorkItem(split, t, r) for t, r in episodes])
+            expected[(split, sub)] = {it.key for it in items}
             if not sub and len(video_keys) < video:
                 video_keys += [[split, it.task, it.repeat_idx] for it in items[:video - len(video_keys)]]
             todo = [it for it in items if it.key not in done]
@@ -366,37 +412,41 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
 
     if pending:
         _preflight(spec, pending[0][0])
-    _start_meta(out_dir, meta, fresh)  # only now: a refusal above leaves nothing behind
-    n_total = sum(len(g) for g in pending)
-    bar = progress_bar(total=n_total, desc=f"evaluate {agent}", unit="ep", disable=not progress or n_total == 0)
+    if procs.index == 0:
+        _start_meta(out_dir, meta, fresh)  # only now: a refusal above leaves nothing behind
+    procs.barrier("eval_start", START_TIMEOUT_S)  # every log read (and --fresh's clean-up done) before any write
+    mine = pending[procs.index::procs.count]
+    limit = len(mine) if _stop_after_groups is None else min(_stop_after_groups, len(mine))
+    n_total = sum(len(g) for g in mine[:limit])
+    bar = progress_bar(total=n_total, desc=f"evaluate {agent}", unit="ep",
+                       disable=not progress or n_total == 0 or procs.index > 0)
     t0 = time.time()
-    n_groups = 0
 
     def write(group: list[WorkItem], records: list[dict]) -> None:
-        logs[(group[0].split, group[0].subgoal_idx is not None)].append(records)
+        logs[(group[0].split, group[0].subgoal_idx is not None)].writer(procs.index).append(records)
         bar.update(len(records))
 
-    limit = len(pending) if _stop_after_groups is None else min(_stop_after_groups, len(pending))
     if cfg.eval.workers <= 1 or limit <= 1:
         _init_worker(spec)
-        for group in pending[:limit]:
+        for group in mine[:limit]:
             write(group, _run_items(group))
-            n_groups += 1
     else:
         ctx = mp.get_context("spawn")  # JAX is not fork-safe
         with ctx.Pool(min(cfg.eval.workers, limit), initializer=_init_worker, initargs=(spec,)) as pool:
-            by_id = {id(g): g for g in pending[:limit]}
-            for gid, records in pool.imap_unordered(_run_tagged, [(id(g), g) for g in pending[:limit]]):
+            by_id = {id(g): g for g in mine[:limit]}
+            for gid, records in pool.imap_unordered(_run_tagged, [(id(g), g) for g in mine[:limit]]):
                 write(by_id[gid], records)
-                n_groups += 1
     bar.close()
     elapsed = time.time() - t0
+    procs.barrier("eval_done", SHARE_TIMEOUT_S)  # every share written before the results are read
 
     results = collect(out_dir, splits, subgoals)
-    write_json(out_dir / RESULTS_FILE, fsync=True, obj={
-        "results": results, "meta": meta, "episodes_run_now": n_total if limit == len(pending) else None,
-        "seconds_now": elapsed, "complete": limit == len(pending),
-        "config": to_dict(cfg)})
+    complete = all(expected[k] <= set(log.load()) for k, log in logs.items())
+    if procs.index == 0:
+        write_json(out_dir / RESULTS_FILE, fsync=True, obj={
+            "results": results, "meta": meta, "episodes_run_now": sum(len(g) for g in pending) if complete else None,
+            "seconds_now": elapsed, "complete": complete, "processes": procs.count,
+            "config": to_dict(cfg)})
     return results
 
 
@@ -437,8 +487,8 @@ def collect(out_dir: str | os.PathLike, splits: Iterable[str], subgoals: bool = 
 
 def load_records(out_dir: str | os.PathLike, split: str, subgoals: bool = False) -> list[dict]:
     """The episode (or subgoal) records of a split, sorted by key."""
-    log = ResultsLog(Path(out_dir) / f"{split}{'.subgoals' if subgoals else ''}.jsonl")
-    return [r for _, r in sorted(log.load().items())]
+    logs = SplitLogs(out_dir, f"{split}{'.subgoals' if subgoals else ''}")
+    return [r for _, r in sorted(logs.load().items())]
 
 
 __all__ = ["evaluate", "collect", "default_out_dir", "build_agent", "apply_preset", "PRESETS", "EvalError", "AGENTS",

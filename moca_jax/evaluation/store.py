@@ -1,16 +1,21 @@
 """Per-episode results as JSON lines: appended, flushed and fsynced as episodes finish.
 
 One line per episode, keyed by (task, repeat_idx) (plus subgoal_idx for subgoal evaluation).
-Only the parent process writes, so a kill can only leave a half-written *last* line: on load it
-is cut off (and that episode is run again). Any other unreadable line, or a key written twice,
-is a clear error naming the file and line: the log was edited or mixed, and guessing would
-silently lose or duplicate episodes.
+Each file has one writer (the evaluation's parent process), so a kill can only leave a
+half-written *last* line: on load it is cut off (and that episode is run again). Any other
+unreadable line, or a key written twice, is a clear error naming the file and line: the log was
+edited or mixed, and guessing would silently lose or duplicate episodes.
+
+A split's results may be spread over several files, one per process of a multi-process
+evaluation: `<name>.jsonl` (process 0, or the only one) and `<name>.part<i>.jsonl` (process i).
+`SplitLogs` reads them as one log; a key found in two files is the same error.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import Iterable
 
@@ -65,3 +70,34 @@ class ResultsLog:
                 f.write(json.dumps(record, sort_keys=True) + "\n")
             f.flush()
             os.fsync(f.fileno())
+
+
+class SplitLogs:
+    """The result files of one split (`name` = `<split>` or `<split>.subgoals`) in `out_dir`:
+    `<name>.jsonl` and any `<name>.part<i>.jsonl`; `writer(i)` is process i's file."""
+
+    def __init__(self, out_dir: str | os.PathLike, name: str):
+        self.out_dir, self.name = Path(out_dir), name
+
+    def writer(self, process: int = 0) -> ResultsLog:
+        suffix = "" if process == 0 else f".part{process}"
+        return ResultsLog(self.out_dir / f"{self.name}{suffix}.jsonl")
+
+    def files(self) -> list[Path]:
+        part = re.compile(re.escape(self.name) + r"\.part[0-9]+\.jsonl")
+        parts = sorted(p for p in self.out_dir.glob(f"{self.name}.part*.jsonl") if part.fullmatch(p.name))
+        main = self.out_dir / f"{self.name}.jsonl"
+        return ([main] if main.exists() else []) + parts
+
+    def load(self) -> dict[tuple, dict]:
+        """Every file's records, keyed (each file's half-written last line cut off). Call it only
+        while no process writes (the runner's processes load between two barriers)."""
+        records: dict[tuple, dict] = {}
+        first_file: dict[tuple, Path] = {}
+        for path in self.files():
+            for key, record in ResultsLog(path).load().items():
+                if key in records:
+                    raise ResultsLogError(f"{path} and {first_file[key]} both hold episode {key}; they were written "
+                                          "by two evaluations at once (delete the folder or choose another --out)")
+                records[key], first_file[key] = record, path
+        return records

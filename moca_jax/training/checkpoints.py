@@ -5,6 +5,11 @@ valid_seen / valid_unseen total loss, as MOCA selects its models).
 Each slot is an orbax `CheckpointManager` keeping one step: orbax writes a step to a temporary
 folder and renames it when complete, so a kill mid-save leaves the previous checkpoint intact.
 Every checkpoint carries a JSON `meta` item (epoch, position in the epoch, losses, ...).
+
+With several processes (`jax.distributed`), a writer (`create=True`) is collective: every process
+saves the same steps and orbax writes each checkpoint once, in step. A reader (`create=False`)
+is each process's own: it never writes and waits for no other process, so any process may open
+one at any time (the evaluation's, `train.py`'s look at a finished run).
 """
 
 from __future__ import annotations
@@ -27,8 +32,14 @@ class CheckpointError(RuntimeError):
 
 
 def _manager(directory: Path, create: bool) -> ocp.CheckpointManager:
+    kwargs = {}
+    if not create and jax.distributed.is_initialized():
+        # a reader: this process alone, as its own primary (no barrier with the others)
+        me = jax.process_index()
+        kwargs = dict(multiprocessing_options=ocp.options.MultiprocessingOptions(
+            primary_host=me, active_processes={me}, barrier_sync_key_prefix=f"reader{me}"))
     options = ocp.CheckpointManagerOptions(max_to_keep=1, create=create,
-                                           enable_async_checkpointing=False)
+                                           enable_async_checkpointing=False, **kwargs)
     handlers = {"state": ocp.StandardCheckpointHandler(), "params": ocp.StandardCheckpointHandler(),
                 "meta": ocp.JsonCheckpointHandler()}
     return ocp.CheckpointManager(directory.resolve(), options=options, item_handlers=handlers)

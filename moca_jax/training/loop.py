@@ -87,8 +87,7 @@ def config_differences(old: Config, new: Config) -> list[str]:
     return diffs
 
 
-def _is_primary() -> bool:
-    return jax.process_index() == 0
+_is_primary = sharding.is_primary
 
 
 class MetricsWriter:
@@ -227,18 +226,31 @@ def evaluate_split(comp: Components, state, prepared, split: str, batch_size: in
 # the loop
 
 
-def _prepare_once(cfg: Config, progress: bool):
+# How long the other processes wait for process 0 to build the data (the quick config's takes
+# minutes); a peer that dies meanwhile ends the others through JAX's heartbeat, much sooner.
+PREPARE_TIMEOUT_S = 6 * 3600
+
+
+def prepare_once(cfg: Config, progress: bool):
     """`pipeline.prepare`; with several processes the first builds what is missing while the
-    others wait, then they read the cached result (no two writers on a shared data root)."""
+    others wait, then they read the cached result (no two writers on a shared data root). When
+    process 0 fails, the others stop too, saying so (its own error is the one to read)."""
     if jax.process_count() == 1:
         return pipeline.prepare(cfg, progress=progress)
     from jax.experimental import multihost_utils
 
+    prepared = None
     if _is_primary():
-        prepared = pipeline.prepare(cfg, progress=progress)
-        multihost_utils.sync_global_devices("moca_jax.prepare")
+        try:
+            prepared = pipeline.prepare(cfg, progress=progress)
+        finally:
+            sharding.barrier("prepare", PREPARE_TIMEOUT_S)
+            multihost_utils.broadcast_one_to_all(np.int32(prepared is not None))
         return prepared
-    multihost_utils.sync_global_devices("moca_jax.prepare")
+    sharding.barrier("prepare", PREPARE_TIMEOUT_S)
+    if not int(multihost_utils.broadcast_one_to_all(np.int32(0))):
+        raise pipeline.PipelineError(f"process 0 could not prepare the data of {cfg.data.root!r}; "
+                                     "its error says why")
     return pipeline.prepare(cfg, progress=False)
 
 
@@ -250,6 +262,7 @@ def _prepare_run_dir(cfg: Config, run_dir: Path, fresh: bool, vocab_path: Path) 
                      tensorboard.SUBDIR):
             p = run_dir / name
             shutil.rmtree(p) if p.is_dir() else p.unlink(missing_ok=True)
+    sharding.barrier("run_dir_cleared")  # no process reads a checkpoint that is being deleted
     resume_meta = None
     if not fresh and (ckpt_dir / "latest").is_dir():
         ckpts = RunCheckpoints(run_dir, create=False)
@@ -296,7 +309,7 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
     sharding.enable_compilation_cache(t.compilation_cache)
     run_dir = run_dir_for(cfg, run_dir)
     if prepared is None:
-        prepared = _prepare_once(cfg, progress)
+        prepared = prepare_once(cfg, progress)
 
     mesh = sharding.make_mesh()
     sharding.check_batch_size(t.batch_size, mesh)
@@ -470,5 +483,5 @@ def _epoch_line(epoch: int, epochs: int, record: dict, splits) -> str:
     return "  ".join(parts)
 
 
-__all__ = ["train", "learning_rate", "config_differences", "evaluate_split",
+__all__ = ["train", "prepare_once", "learning_rate", "config_differences", "evaluate_split",
            "run_dir_for", "build_components", "Components", "LoopState", "ResumeError", "RESUME_SAFE_KEYS"]

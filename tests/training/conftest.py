@@ -4,7 +4,10 @@ import pytest
 
 from moca_jax.training import loop
 
+from tests.multiprocess import gloo_available
+
 from .helpers import REFERENCE_OVERRIDES, start_script, synthetic_prepared, tiny_config
+from .test_multiprocess import BackgroundRuns
 from .test_sharding import FOUR_DEVICES
 
 
@@ -40,3 +43,19 @@ def uninterrupted(tmp_path_factory, four_devices):
     cfg = tiny_config(tmp, *REFERENCE_OVERRIDES)
     run = loop.train(cfg, tmp / "run", progress=False, prepared=synthetic_prepared(tmp))
     return cfg, run
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _start_multiprocess_runs(request, tmp_path_factory, _shared_compilation_cache):
+    """test_multiprocess's first runs, started with the first training test (BackgroundRuns)."""
+    if not gloo_available() or not any("test_two_processes_equal" in item.nodeid for item in request.session.items):
+        yield None
+        return
+    runs = BackgroundRuns(tmp_path_factory.mktemp("multiprocess"))
+    yield runs
+    runs.stop()
+
+
+@pytest.fixture(scope="session")
+def multiprocess_runs(_start_multiprocess_runs):
+    return _start_multiprocess_runs

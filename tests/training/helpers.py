@@ -22,17 +22,22 @@ VOCAB_SIZE = 24
 REFERENCE_OVERRIDES = ("train.log_every=3",)
 
 
+def tiny_overrides(tmp_path: Path, *overrides: str) -> list[str]:
+    """The overrides of `tiny_config` (also as `train.py --set` values)."""
+    return [
+        f"train.runs_dir={tmp_path / 'runs'}",
+        # One cache for the whole test session: later runs skip the compiles.
+        f"train.compilation_cache={os.environ.get('MOCA_TEST_JAX_CACHE', tmp_path / 'jax_cache')}",
+        "train.epochs=2", "train.batch_size=4", "train.log_every=2", "train.checkpoint_every=0",
+        "model.vis_dropout=0.3", "model.fpp=false", *overrides]
+
+
 def tiny_config(tmp_path: Path, *overrides: str):
     """configs/tiny.py with the run and cache folders under tmp_path; CPU-fast settings.
 
     One stream (`model.fpp=false`) halves the compile time; the loop does not depend on the
     architecture (the ablation switches are checked end to end by `train.py` runs)."""
-    return load_config(REPO / "configs" / "tiny.py", [
-        f"train.runs_dir={tmp_path / 'runs'}",
-        # One cache for the whole test session: later runs skip the compiles.
-        f"train.compilation_cache={os.environ.get('MOCA_TEST_JAX_CACHE', tmp_path / 'jax_cache')}",
-        "train.epochs=2", "train.batch_size=4", "train.log_every=2", "train.checkpoint_every=0",
-        "model.vis_dropout=0.3", "model.fpp=false", *overrides])
+    return load_config(REPO / "configs" / "tiny.py", tiny_overrides(tmp_path, *overrides))
 
 
 def _sample(rng: np.random.Generator, T: int, feat_shape) -> dict:
@@ -138,5 +143,6 @@ def flat_params(params) -> dict[str, np.ndarray]:
     return {jax.tree_util.keystr(k): np.asarray(v) for k, v in leaves}
 
 
-__all__ = ["REFERENCE_OVERRIDES", "tiny_config", "synthetic_prepared", "strip_timings", "start_script", "finish_script",
+__all__ = ["REFERENCE_OVERRIDES", "tiny_overrides", "tiny_config", "synthetic_prepared", "strip_timings",
+           "start_script", "finish_script",
            "flat_params", "load_params_npz", "json"]
