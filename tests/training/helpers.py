@@ -143,6 +143,29 @@ def flat_params(params) -> dict[str, np.ndarray]:
     return {jax.tree_util.keystr(k): np.asarray(v) for k, v in leaves}
 
 
-__all__ = ["REFERENCE_OVERRIDES", "tiny_overrides", "tiny_config", "synthetic_prepared", "strip_timings",
+def latest_checkpoint(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The flat parameters and the metadata of a run folder's latest checkpoint."""
+    from moca_jax.training.checkpoints import RunCheckpoints
+
+    ckpts = RunCheckpoints(run_dir, create=False)
+    try:
+        state, meta = ckpts.restore("latest")
+    finally:
+        ckpts.close()
+    return flat_params(state["params"]), meta
+
+
+def assert_same_losses(got: list[dict], want: list[dict], rtol: float) -> None:
+    """Two runs' metrics.jsonl records: train losses and each validation split's loss, to rtol."""
+    for a, b in zip(want, got):
+        if a["kind"] == "train":
+            np.testing.assert_allclose(b["loss"], a["loss"], rtol=rtol)
+        else:
+            for split in ("valid_seen", "valid_unseen"):
+                np.testing.assert_allclose(b[split]["loss"], a[split]["loss"], rtol=rtol)
+
+
+__all__ = ["REFERENCE_OVERRIDES", "latest_checkpoint", "assert_same_losses",
+           "tiny_overrides", "tiny_config", "synthetic_prepared", "strip_timings",
            "start_script", "finish_script",
            "flat_params", "load_params_npz", "json"]

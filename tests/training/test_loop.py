@@ -10,16 +10,7 @@ import pytest
 from moca_jax.training import loop
 from moca_jax.training.checkpoints import RunCheckpoints, load_for_inference, read_metrics
 
-from .helpers import flat_params, strip_timings, synthetic_prepared, tiny_config
-
-
-def _latest_params(run_dir):
-    ckpts = RunCheckpoints(run_dir, create=False)
-    try:
-        state, meta = ckpts.restore("latest")
-    finally:
-        ckpts.close()
-    return flat_params(state["params"]), meta
+from .helpers import flat_params, latest_checkpoint, strip_timings, synthetic_prepared, tiny_config
 
 
 class Kill(Exception):
@@ -42,11 +33,11 @@ def test_run_folder_contents(uninterrupted):
     for r in valid:
         for split in ("valid_seen", "valid_unseen"):
             assert np.isfinite(r[split]["loss"])
-    _, meta = _latest_params(run)
+    _, meta = latest_checkpoint(run)
     assert (meta["epoch"], meta["index"], meta["step"]) == (2, 0, 8)
     cfg2, vocab, params = load_for_inference(run, "best_seen")
     assert cfg2 == cfg and len(vocab) == 24
-    assert set(flat_params(params)) == set(_latest_params(run)[0])
+    assert set(flat_params(params)) == set(latest_checkpoint(run)[0])
 
 
 @pytest.mark.parametrize("interrupt", ["kill", "ctrl-c"])
@@ -65,13 +56,13 @@ def test_resume_equals_uninterrupted(uninterrupted, tmp_path, interrupt):
 
     with pytest.raises(Kill if interrupt == "kill" else KeyboardInterrupt):
         loop.train(cfg, tmp_path / "run", progress=False, prepared=prepared, on_step=stop)
-    _, meta = _latest_params(tmp_path / "run")
+    _, meta = latest_checkpoint(tmp_path / "run")
     # kill at 7: the last checkpoint is step 5 (1 step into epoch 1, inside the log window
     # 5-6); Ctrl-C at 5: saved right there.
     assert (meta["step"], meta["index"], meta["window_steps"]) == (5, 1, 1)
     loop.train(cfg, tmp_path / "run", progress=False, prepared=prepared)
 
-    got, ref = _latest_params(tmp_path / "run")[0], _latest_params(ref_run)[0]
+    got, ref = latest_checkpoint(tmp_path / "run")[0], latest_checkpoint(ref_run)[0]
     assert got.keys() == ref.keys()
     for k in ref:
         np.testing.assert_array_equal(got[k], ref[k], err_msg=k)

@@ -11,10 +11,10 @@ import time
 
 import numpy as np
 
-from moca_jax.training.checkpoints import RunCheckpoints, read_metrics
+from moca_jax.training.checkpoints import read_metrics
 from tests.multiprocess import check_ok, finish, needs_gloo, start, start_one
 
-from .helpers import flat_params, tiny_overrides
+from .helpers import assert_same_losses, latest_checkpoint, tiny_overrides
 
 # 16 synthetic samples / batch 4: one epoch of 4 steps; `latest` saved at steps 2 and 4. The kill
 # comes before the epoch's validation, so the killed run compiles no eval step (CI time).
@@ -28,15 +28,6 @@ def _train(tmp_path, name: str, *extra: str) -> list[str]:
                                                       "train.checkpoint_every=2") for a in ("--set", o)]
     return ["-m", "tests.training.synthetic_train", str(tmp_path / f"data_{name}"), *extra, "--",
             "--config", "configs/tiny.py", *sets, "--run-dir", str(tmp_path / name), "--no-progress"]
-
-
-def _latest(run):
-    ckpts = RunCheckpoints(run, create=False)
-    try:
-        state, meta = ckpts.restore("latest")
-    finally:
-        ckpts.close()
-    return flat_params(state["params"]), meta
 
 
 DISTRIBUTED = ["--distributed", "--distributed-timeout", "120"]
@@ -81,7 +72,7 @@ def test_two_processes_equal_two_devices_and_resume_together(multiprocess_runs):
     tmp_path = multiprocess_runs.tmp_path
     killed = multiprocess_runs.wait_killed_run()
     assert [f.returncode for f in killed] == [-9, -9], [f.stderr[-2000:] for f in killed]
-    assert _latest(tmp_path / "two")[1]["step"] == KILL_AT - 1
+    assert latest_checkpoint(tmp_path / "two")[1]["step"] == KILL_AT - 1
 
     resumed = check_ok(finish(start(_train(tmp_path, "two") + DISTRIBUTED, 2), WAIT_S))
     reports = [json.loads(f.stdout.strip().splitlines()[-1]) for f in resumed]
@@ -98,13 +89,8 @@ def test_two_processes_equal_two_devices_and_resume_together(multiprocess_runs):
             [p.name for p in (one / "checkpoints" / slot).iterdir()], slot
     m1, m2 = read_metrics(one), read_metrics(two)
     assert [(r["kind"], r["step"]) for r in m2] == [(r["kind"], r["step"]) for r in m1]
-    for a, b in zip(m1, m2):
-        if a["kind"] == "train":
-            np.testing.assert_allclose(b["loss"], a["loss"], rtol=1e-5)
-        else:
-            for split in ("valid_seen", "valid_unseen"):
-                np.testing.assert_allclose(b[split]["loss"], a[split]["loss"], rtol=1e-5)
-    p1, p2 = _latest(one)[0], _latest(two)[0]
+    assert_same_losses(m2, m1, rtol=1e-5)
+    p1, p2 = latest_checkpoint(one)[0], latest_checkpoint(two)[0]
     assert p1.keys() == p2.keys()
     for k in p1:  # the same all-reduce over 2 devices either way; tolerance as in test_sharding
         np.testing.assert_allclose(p2[k], p1[k], rtol=1e-3, atol=2e-4, err_msg=k)

@@ -8,7 +8,7 @@ import numpy as np
 
 from moca_jax.training.checkpoints import RunCheckpoints, read_metrics
 
-from .helpers import finish_script, flat_params
+from .helpers import assert_same_losses, finish_script, flat_params
 
 FOUR_DEVICES = """
 import json, sys
@@ -58,9 +58,4 @@ def test_four_cpu_devices_equal_one(uninterrupted, four_devices):
         np.testing.assert_allclose(p4[k], p1[k], rtol=1e-3, atol=2e-4, err_msg=k)
     m1, m4 = read_metrics(one), read_metrics(tmp_path / "run")
     assert [r["step"] for r in m1] == [r["step"] for r in m4]
-    for a, b in zip(m1, m4):
-        if a["kind"] == "train":
-            np.testing.assert_allclose(b["loss"], a["loss"], rtol=1e-4)
-        else:
-            for split in ("valid_seen", "valid_unseen"):
-                np.testing.assert_allclose(b[split]["loss"], a[split]["loss"], rtol=1e-4)
+    assert_same_losses(m4, m1, rtol=1e-4)

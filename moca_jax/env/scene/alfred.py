@@ -39,6 +39,25 @@ def scene_to_alfred(scene: Scene, agent_pose: AgentPose | None = None) -> dict:
     }
 
 
+def apply_toggles_and_dirt(scene, scene_dict: dict, where: str) -> None:
+    """A trajectory's `object_toggles` (every toggleable of the type) and `dirty_and_empty`
+    (every dirtyable dirty) applied to a scene's objects."""
+    toggles = scene_dict.get("object_toggles") or []
+    if not isinstance(toggles, list):
+        raise SceneError(f"{where}.object_toggles: expected a list")
+    for k, t in enumerate(toggles):
+        typ = _need(t, "objectType", str, f"{where}.object_toggles[{k}]")
+        on = _need(t, "isOn", bool, f"{where}.object_toggles[{k}]")
+        for o in scene.objects:
+            if o.object_type == typ and o.cls.toggleable:
+                o.is_toggled = on
+    scene.dirty_and_empty = bool(scene_dict.get("dirty_and_empty", False))
+    if scene.dirty_and_empty:
+        for o in scene.objects:
+            if o.cls.dirtyable:
+                o.is_dirty = True
+
+
 def _need(d: dict, key: str, tp, where: str):
     if not isinstance(d, dict) or key not in d:
         raise SceneError(f"{where}: missing key {key!r}")
@@ -107,20 +126,7 @@ def scene_from_alfred(scene_dict: dict, where: str = "scene") -> Scene:
     for o in scene.objects:
         if o.parent is not None and o.parent not in ids:
             o.parent = _receptacle_under(scene, o)
-    toggles = scene_dict.get("object_toggles", [])
-    if not isinstance(toggles, list):
-        raise SceneError(f"{where}.object_toggles: expected a list")
-    for k, t in enumerate(toggles):
-        typ = _need(t, "objectType", str, f"{where}.object_toggles[{k}]")
-        on = _need(t, "isOn", bool, f"{where}.object_toggles[{k}]")
-        for o in scene.objects:
-            if o.object_type == typ and o.cls.toggleable:
-                o.is_toggled = on
-    scene.dirty_and_empty = bool(scene_dict.get("dirty_and_empty", False))
-    if scene.dirty_and_empty:
-        for o in scene.objects:
-            if o.cls.dirtyable:
-                o.is_dirty = True
+    apply_toggles_and_dirt(scene, scene_dict, where)
     if "init_action" in scene_dict:
         scene.start_pose = agent_pose_from_alfred(scene_dict, where)
     return scene

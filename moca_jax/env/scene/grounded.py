@@ -35,6 +35,7 @@ from moca_jax.env import objects as cat
 from moca_jax.env.scene.data import (AGENT_RADIUS, CAMERA_HEIGHT, GRID, AgentPose, Appearance, Scene, SceneError,
                                      SceneObject, check_pose_angles, format_object_id, is_unseen, key_seed,
                                      room_kind)
+from moca_jax.env.scene.alfred import apply_toggles_and_dirt
 from moca_jax.env.scene.geometry import footprint, surface
 from moca_jax.env.scene.procedural import scene_appearance
 
@@ -518,18 +519,7 @@ def initial_state(floor: Scene, traj: dict, where: str = "traj_data") -> tuple[S
                 break
             seen.add(r)
             r = by_id[r].parent
-    for k, t in enumerate(sd.get("object_toggles") or []):
-        typ, on = (t or {}).get("objectType"), (t or {}).get("isOn")
-        if not isinstance(typ, str) or not isinstance(on, bool):
-            raise SceneError(f"{where}.scene.object_toggles[{k}]: expected {{objectType, isOn}}")
-        for o in scene.objects:
-            if o.object_type == typ and o.cls.toggleable:
-                o.is_toggled = on
-    scene.dirty_and_empty = bool(sd.get("dirty_and_empty", False))
-    if scene.dirty_and_empty:
-        for o in scene.objects:
-            if o.cls.dirtyable:
-                o.is_dirty = True
+    apply_toggles_and_dirt(scene, sd, f"{where}.scene")
     pose = _pose_of(sd.get("init_action") or {}, f"{where}.scene.init_action")
     return scene, AgentPose(pose.x - ox, pose.z - oz, pose.rotation, pose.horizon)
 
