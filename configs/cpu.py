@@ -1,8 +1,9 @@
 """The CPU config: quick.py's model and semantic perception, trained on more data for longer.
 
 Against `configs/quick.py`: 2,000 expert trajectories (6,000 annotations, with one colour-swap
-variant each) instead of 500, and 5 epochs of 1,500 steps of batch 8 (7,500 steps; quick: 1,500),
-lr 1e-3 with the x0.1 step after 4. 40 trajectories per validation split (120 episodes).
+variant each) instead of 1,000, and 6 epochs of 1,500 steps of batch 8 (9,000 steps; quick:
+2,250), lr 1e-3 with the x0.1 step after 5; batches of similar lengths, as in quick.py. 40
+trajectories per validation split (120 episodes).
 
 Both configs depart from MOCA in the same named switches (README, "Faithful by default"),
 chiefly `perception.mode='semantic'`: privileged per-cell class occupancy from the simulator's
@@ -22,7 +23,7 @@ def get_config() -> Config:
     cfg.data.root = "data/sim_cpu"
     # 40 validation trajectories x 3 annotations = 120 episodes per split.
     cfg.data.sim_trajectories = {"train": 2000, "valid_seen": 40, "valid_unseen": 40}
-    cfg.train.epochs = 5
-    cfg.train.lr_decay_epochs = 4
+    cfg.train.epochs = 6
+    cfg.train.lr_decay_epochs = 5
     cfg.eval.batch_episodes = 20
     return cfg

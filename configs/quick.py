@@ -3,12 +3,13 @@
 Departures from the paper, all for a CPU: privileged semantic perception
 (`perception.mode='semantic'`: per cell of a 7x7 grid, which classes occupy it, from the
 simulator's instance map, and its mean colour; moca_jax.perception.semantic) instead of
-ResNet-18 features; smaller hidden sizes; 500 training trajectories with one colour-swap
-variant (3,000 samples per epoch: 3 annotations each); 4 epochs of batch 8 at lr 1e-3 with the
-step decay (x0.1) after 3 (MOCA: 1e-4, 50 epochs, decay every 10); coarse length buckets (two
-time and two language buckets: few shapes, so few jit compiles); and oracle instance masks at
-evaluation with the largest instance taken among equally scored ones (`eval.tie_break`, see
-below). Method, losses and MOCA's free-running decoder (no teacher forcing) are unchanged.
+ResNet-18 features; smaller hidden sizes; 1,000 training trajectories with one colour-swap
+variant (6,000 samples per epoch: 3 annotations each); 3 epochs of batch 8 at lr 1e-3 with the
+step decay (x0.1) after 2 (MOCA: 1e-4, 50 epochs, decay every 10); batches of similar lengths
+(`data.length_grouping`, fine length buckets: half the padded steps of uniform batches); and
+oracle instance masks at evaluation with the largest instance taken among equally scored ones
+(`eval.tie_break`, see below). Method, losses and MOCA's free-running decoder (no teacher
+forcing) are unchanged. 34 trajectories per validation split (102 episodes each).
 
 `--set perception.mode=resnet` trains on the features of a ResNet-18 pretrained here for a few
 minutes on simulator frames (the settings below), which carry too little to learn from at this
@@ -21,12 +22,14 @@ from moca_jax.config import Config
 def get_config() -> Config:
     cfg = Config(name="quick")
     cfg.data.root = "data/sim_quick"
-    cfg.data.sim_trajectories = {"train": 500, "valid_seen": 20, "valid_unseen": 20}
+    cfg.data.sim_trajectories = {"train": 1000, "valid_seen": 34, "valid_unseen": 34}
     cfg.data.feature_variants = ("orig", "colorswap1")
-    # Simulator episodes are 10-70 steps with 40-150 instruction tokens: with these buckets
-    # an epoch has 1-3 distinct batch shapes (each shape is one compile of the train step).
-    cfg.data.time_buckets = (64, 128)
-    cfg.data.lang_buckets = (16, 160)
+    # Pools of 16 shuffled batches are sorted by length and cut into batches, which pad to the
+    # nearest of these buckets: about 56 steps per batch instead of 106 on uniform batches, at
+    # the price of more batch shapes (each one compile of the train step).
+    cfg.data.length_grouping = 16
+    cfg.data.time_buckets = (32, 48, 64, 96, 128, 192)
+    cfg.data.lang_buckets = (16, 160, 256)
     cfg.model.demb = 64
     cfg.model.dhid = 128
     cfg.model.attn_dim = 64
@@ -50,9 +53,9 @@ def get_config() -> Config:
     cfg.perception.segmenter_fg_weight = 1.0
     cfg.perception.segmenter_max_frames = 1500
     cfg.train.lr = 1e-3
-    cfg.train.epochs = 4
+    cfg.train.epochs = 3
     cfg.train.batch_size = 8
-    cfg.train.lr_decay_epochs = 3
+    cfg.train.lr_decay_epochs = 2
     cfg.train.log_every = 25
     cfg.eval.max_steps = 150
     # The instance segmenter trained at CPU sizes is far from a Mask R-CNN (unseen-scene mean IoU
