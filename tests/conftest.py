@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 
 
-def alfred_archive() -> Path | None:
+def _alfred_archive() -> Path | None:
     """ALFRED's json_2.1.0 archive: $MOCA_ALFRED_JSON_ARCHIVE or ../shared/alfred beside the checkout."""
     env = os.environ.get("MOCA_ALFRED_JSON_ARCHIVE")
     candidates = [Path(env)] if env else []
@@ -25,7 +25,7 @@ def alfred_archive() -> Path | None:
 
 
 def _extract(members: list[str], dest: Path) -> Path:
-    archive = alfred_archive()
+    archive = _alfred_archive()
     if archive is None:
         pytest.skip("ALFRED archive not found: set MOCA_ALFRED_JSON_ARCHIVE or place it at "
                     "../shared/alfred/json_2.1.0.tar.xz")

@@ -30,7 +30,7 @@ def gloo_available() -> bool:
 needs_gloo = pytest.mark.skipif(not gloo_available(), reason="this jaxlib has no gloo CPU collectives")
 
 
-def free_port() -> int:
+def _free_port() -> int:
     """A port nothing listens on now (the OS picks it; the coordinator binds it a moment later)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -84,7 +84,7 @@ def start(argv: list[str], processes: int, *, num_processes: list[int] | None = 
           env: dict | None = None, ids: list[int] | None = None) -> list[Process]:
     """Start `python argv...` as processes 0..N-1 of one run (`num_processes`: what each is told
     JAX_NUM_PROCESSES is, default N; `ids`: their JAX_PROCESS_ID, default 0..N-1)."""
-    port = port or free_port()
+    port = port or _free_port()
     procs = []
     for i in range(processes):
         proc_env = _env(env)

@@ -29,7 +29,7 @@ def test_measure_warms_up_then_times():
     assert peak_rss_mb() > 1.0
 
 
-def _fake_module(rows=None, error=None):
+def _make_fake_module(rows=None, error=None):
     mod = types.ModuleType("fake_bench")
 
     def add_arguments(parser):
@@ -46,9 +46,9 @@ def _fake_module(rows=None, error=None):
 
 @pytest.fixture
 def fake_suite(monkeypatch):
-    fakes = {"good": _fake_module(rows=[{"what": "step", "ms": 1.5}]),
-             "bad": _fake_module(error=RuntimeError("boom")),
-             "later": _fake_module(rows=[{"what": "after the failure", "ms": 2.0}])}
+    fakes = {"good": _make_fake_module(rows=[{"what": "step", "ms": 1.5}]),
+             "bad": _make_fake_module(error=RuntimeError("boom")),
+             "later": _make_fake_module(rows=[{"what": "after the failure", "ms": 2.0}])}
     monkeypatch.setattr(bench_main, "BENCHMARKS", {n: n for n in [*fakes, "notyet"]})
     for name, mod in fakes.items():
         monkeypatch.setitem(sys.modules, f"moca_jax.bench.{name}", mod)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -15,8 +16,8 @@ from moca_jax.training import tensorboard
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def _records(loss0: float, epochs: int = 3, steps_per_epoch: int = 4, log_every: int = 3,
-             best_epoch: int = 1) -> list[dict]:
+def _make_records(loss0: float, epochs: int = 3, steps_per_epoch: int = 4, log_every: int = 3,
+                  best_epoch: int = 1) -> list[dict]:
     """The loop's layout: train records at log steps and epoch ends, one valid record per epoch."""
     out = []
     for epoch in range(epochs):
@@ -46,8 +47,8 @@ def _write_run(folder, records) -> None:
 @pytest.fixture
 def two_runs(tmp_path):
     a, b = tmp_path / "runs" / "full", tmp_path / "runs" / "no_fpp"
-    _write_run(a, _records(2.0))
-    _write_run(b, _records(2.5, best_epoch=2))
+    _write_run(a, _make_records(2.0))
+    _write_run(b, _make_records(2.5, best_epoch=2))
     return a, b
 
 
@@ -81,7 +82,7 @@ def test_plot_two_runs_writes_pngs(two_runs, tmp_path, capsys):
     for name in names:
         data = (out / name).read_bytes()
         assert data[:8] == PNG_MAGIC and len(data) > 5000, name
-        from matplotlib.image import imread
+        from matplotlib.image import imread  # optional, as plotting itself: only after the importorskip
 
         image = imread(out / name)
         assert image.ndim == 3 and image.shape[0] > 200 and image.shape[1] > 200
@@ -95,7 +96,7 @@ def test_plot_two_runs_writes_pngs(two_runs, tmp_path, capsys):
 
 def test_bad_runs_give_clear_errors(two_runs, tmp_path, capsys):
     bad = tmp_path / "bad"
-    _write_run(bad, _records(2.0)[:2])
+    _write_run(bad, _make_records(2.0)[:2])
     with open(bad / "metrics.jsonl", "a") as f:
         f.write('{"kind": "train", "step": 9, \n{"kind": "valid"}\n')
     path = bad / "metrics.jsonl"
@@ -123,7 +124,7 @@ def test_bad_runs_give_clear_errors(two_runs, tmp_path, capsys):
 def test_an_unfinished_last_line_is_skipped(tmp_path):
     """A training that is writing its next record: the complete records are plotted."""
     run = tmp_path / "running"
-    _write_run(run, _records(2.0, epochs=1))
+    _write_run(run, _make_records(2.0, epochs=1))
     with open(run / "metrics.jsonl", "a") as f:
         f.write('{"kind": "train", "step": 6, "ep')
     assert len(plot.load_run(run).train) == 2
@@ -138,8 +139,6 @@ def test_missing_matplotlib_says_how_to_install(two_runs, tmp_path, monkeypatch)
 
 
 def test_same_folder_names_get_their_parents():
-    from pathlib import Path
-
     paths = [Path("sweep/a1/run/metrics.jsonl"), Path("sweep/b2/run/metrics.jsonl")]
     assert plot.unique_labels(paths) == ["a1/run", "b2/run"]
 

@@ -12,12 +12,14 @@ import math
 import os
 import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from moca_jax import sweep
-from moca_jax.sweep import execution
+from moca_jax.sweep import eval_hash, execution, train_hash
 from moca_jax.sweep.__main__ import main as sweep_main
 from moca_jax.config import load_config
 
@@ -123,7 +125,7 @@ def test_no_progress_reaches_the_runs_and_is_undone(tmp_path, fakes, monkeypatch
     assert execution.PROGRESS_ENV not in os.environ and execution._progress()
 
 
-def _calls(cache: Path, name: str) -> list[str]:
+def logged_calls(cache: Path, name: str) -> list[str]:
     path = cache / name
     return path.read_text().split("\n")[:-1] if path.exists() else []
 
@@ -145,29 +147,29 @@ def _run(tmp_path, *extra):
 def test_second_invocation_recomputes_nothing(tmp_path, fakes, capsys):
     rc, cache, out = _run(tmp_path, "--preset", "table3", "--seeds", "2")
     assert rc == 0
-    assert len(_calls(cache, "train_calls.log")) == 16
-    assert len(_calls(cache, "eval_calls.log")) == 16
+    assert len(logged_calls(cache, "train_calls.log")) == 16
+    assert len(logged_calls(cache, "eval_calls.log")) == 16
     first = json.loads((out / "sweep.json").read_text())
     rc, _, _ = _run(tmp_path, "--preset", "table3", "--seeds", "2")
     assert rc == 0
-    assert len(_calls(cache, "train_calls.log")) == 16, "a finished run was retrained"
-    assert len(_calls(cache, "eval_calls.log")) == 16, "a finished evaluation was recomputed"
+    assert len(logged_calls(cache, "train_calls.log")) == 16, "a finished run was retrained"
+    assert len(logged_calls(cache, "eval_calls.log")) == 16, "a finished evaluation was recomputed"
     second = json.loads((out / "sweep.json").read_text())
     assert second["cached"] == 16
     assert [r["summary"] for r in second["rows"]] == [r["summary"] for r in first["rows"]]
     # A third seed trains only the new runs.
     rc, _, _ = _run(tmp_path, "--preset", "table3", "--seeds", "3")
-    assert len(_calls(cache, "train_calls.log")) == 24
+    assert len(logged_calls(cache, "train_calls.log")) == 24
 
 
 def test_eval_only_ablations_reuse_the_trained_model(tmp_path, fakes):
     rc, cache, out = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2")
     assert rc == 0
-    assert len(_calls(cache, "train_calls.log")) == 2  # one training per seed serves all 3 rows
-    assert len(_calls(cache, "eval_calls.log")) == 6
+    assert len(logged_calls(cache, "train_calls.log")) == 2  # one training per seed serves all 3 rows
+    assert len(logged_calls(cache, "eval_calls.log")) == 6
     # The full model of Table 3 row (a) is the same run: table3 trains only the other 7 rows.
     rc, _, _ = _run(tmp_path, "--preset", "table3", "--seeds", "2")
-    assert len(_calls(cache, "train_calls.log")) == 2 + 14
+    assert len(logged_calls(cache, "train_calls.log")) == 2 + 14
 
 
 def test_failed_row_is_reported_and_resumed(tmp_path, fakes, capsys):
@@ -183,7 +185,7 @@ def test_failed_row_is_reported_and_resumed(tmp_path, fakes, capsys):
     (cache / "fail_fpp_false").unlink()
     rc, _, out = _run(tmp_path, "--preset", "table3", "--rows", "a,b")
     assert rc == 0
-    names = _calls(cache, "train_calls.log")
+    names = logged_calls(cache, "train_calls.log")
     assert len(names) == 3 and names[1].split()[0] == names[2].split()[0]  # only the failed run (b) ran again
     assert "(error)" not in (out / "table.md").read_text()
 
@@ -210,7 +212,7 @@ def test_parallel_jobs_match_serial(tmp_path, fakes):
     rc, cache, out = _run(tmp_path / "p", "--preset", "streams", "--seeds", "1", "--jobs", "2",
                           "--job-mem-gb", "0.01")
     assert rc == serial_rc == 0
-    calls = _calls(cache, "train_calls.log")
+    calls = logged_calls(cache, "train_calls.log")
     assert len(calls) == 4
     pids = [c.split()[1] for c in calls]
     assert str(os.getpid()) not in pids, "runs did not go to worker processes"
@@ -289,7 +291,7 @@ def test_every_preset_resolves_on_the_shipped_configs(tmp_path):
 
 
 def _pipeline_available() -> bool:
-    try:
+    try:  # in here, not at the top: this module must stay light (spawned workers import it)
         import moca_jax.evaluation.runner  # noqa: F401
         import moca_jax.pipeline  # noqa: F401
         import moca_jax.training.loop  # noqa: F401
@@ -304,9 +306,6 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
 
     All 8 rows, trained for 2 steps and evaluated on 1 episode per split, in a data folder of
     its own, two runs at a time (configs/tiny.py compiles each model once per run)."""
-    import subprocess
-    import sys
-
     # Checked here, not in a skipif: spawned --jobs workers import this module and must stay light.
     if not _pipeline_available():
         pytest.skip("training / evaluation packages not in place yet")
@@ -354,7 +353,7 @@ def test_collect_computes_nothing(tmp_path, fakes):
     rc, cache, out = _run(tmp_path, "--preset", "ia_oe", "--rows", "full")
     rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--collect")
     assert rc == 0
-    assert len(_calls(cache, "train_calls.log")) == 1 and len(_calls(cache, "eval_calls.log")) == 1
+    assert len(logged_calls(cache, "train_calls.log")) == 1 and len(logged_calls(cache, "eval_calls.log")) == 1
     rows = json.loads((out / "sweep.json").read_text())["rows"]
     assert ["success_rate" in r["summary"]["valid_seen"] for r in rows] == [True, False, False]
 
@@ -375,11 +374,12 @@ def test_kept_results_survive_the_cache(tmp_path, fakes):
     assert rc == 0 and collected["cached"] == 6
     assert [r["summary"] for r in collected["rows"]] == [r["summary"] for r in first]
     rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2")
-    assert rc == 0 and _calls(cache, "train_calls.log") == [] and _calls(cache, "eval_calls.log") == []
+    assert rc == 0 and logged_calls(cache, "train_calls.log") == [] and logged_calls(cache, "eval_calls.log") == []
     # A row whose evaluation is not kept trains its model again: the cache lost the checkpoints.
     shutil.rmtree(next(keep.glob("*/sweep_eval")).parent)
     rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--seeds", "2")
-    assert rc == 0 and len(_calls(cache, "train_calls.log")) == 1 and len(_calls(cache, "eval_calls.log")) == 3
+    assert rc == 0 and len(logged_calls(cache, "train_calls.log")) == 1 \
+        and len(logged_calls(cache, "eval_calls.log")) == 3
 
 
 def test_an_evaluation_with_errored_episodes_is_not_cached(tmp_path, monkeypatch):
@@ -398,9 +398,6 @@ def test_an_evaluation_with_errored_episodes_is_not_cached(tmp_path, monkeypatch
 
 
 def test_segmenter_settings_key_the_evaluation_not_the_trained_model():
-    from moca_jax.config import load_config
-    from moca_jax.sweep import eval_hash, train_hash
-
     base = load_config(TINY)
     seg = base.replace("perception.segmenter_steps=7")
     assert train_hash(seg) == train_hash(base) and eval_hash(seg) != eval_hash(base)

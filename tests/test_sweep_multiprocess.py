@@ -21,15 +21,15 @@ REPO = Path(__file__).resolve().parents[1]
 TRAIN_S = 1.5  # each stand-in training: long enough that the other sweep finds its lock held
 
 
-def slow_train(cfg, run_dir):
+def _slow_train(cfg, run_dir):
     time.sleep(TRAIN_S)
     return test_sweep.fake_train(cfg, run_dir)
 
 
-def sweep_with_stand_ins(argv: list[str]) -> int:
+def _sweep_with_stand_ins(argv: list[str]) -> int:
     """One sweep process (`python -c`): the stand-ins, then a start line shared with the other
     sweep (both wait for both `ready` files, at most 60 s), then the sweep."""
-    execution.run_training = slow_train
+    execution.run_training = _slow_train
     execution.run_evaluation = test_sweep.fake_evaluate
     execution.run_prepare = test_sweep.fake_prepare
     execution.run_segmenter = test_sweep.fake_segmenter
@@ -48,7 +48,7 @@ def _argv(tmp_path, out: str, *extra: str) -> list[str]:
 
 
 def test_two_sweeps_share_one_cache(tmp_path, monkeypatch):
-    code = "import sys; from tests.test_sweep_multiprocess import sweep_with_stand_ins as s; sys.exit(s(sys.argv[1:]))"
+    code = "import sys; from tests.test_sweep_multiprocess import _sweep_with_stand_ins as s; sys.exit(s(sys.argv[1:]))"
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "ready"), *_argv(tmp_path, f"out{i}")],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
@@ -57,7 +57,7 @@ def test_two_sweeps_share_one_cache(tmp_path, monkeypatch):
     # each sweep: its own runs computed, the other's reported busy (exit 1), or none left (exit 0)
     assert all(p.returncode in (0, 1) for p in procs), [err[-2000:] for _, err in done]
 
-    calls = test_sweep._calls(tmp_path / "cache", "train_calls.log")
+    calls = test_sweep.logged_calls(tmp_path / "cache", "train_calls.log")
     runs = [c.split()[0] for c in calls]
     assert len(runs) == 4 and len(set(runs)) == 4  # the 4 rows' runs, each trained once
     assert len({c.split()[1] for c in calls}) == 2  # by both sweeps
@@ -68,7 +68,7 @@ def test_two_sweeps_share_one_cache(tmp_path, monkeypatch):
                        ("run_prepare", test_sweep.fake_prepare), ("run_segmenter", test_sweep.fake_segmenter)):
         monkeypatch.setattr(execution, name, fake)
     assert sweep_main(_argv(tmp_path, "all", "--collect")) == 0
-    assert len(test_sweep._calls(tmp_path / "cache", "train_calls.log")) == 4  # nothing recomputed
+    assert len(test_sweep.logged_calls(tmp_path / "cache", "train_calls.log")) == 4  # nothing recomputed
     rc, _, alone = test_sweep._run(tmp_path / "alone", "--preset", "streams")
     assert rc == 0
     both = json.loads((tmp_path / "all" / "sweep.json").read_text())["rows"]

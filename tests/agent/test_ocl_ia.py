@@ -9,7 +9,7 @@ from moca_jax.agent.ocl import IAState, mask_center, predicted_mask, select_inst
 from moca_jax.alfred_spec import CLASS_TO_ID
 from moca_jax.env import World
 
-from tests.env.conftest import kitchen_scene, the
+from tests.env.conftest import make_kitchen_scene, the
 
 
 @dataclass
@@ -19,22 +19,22 @@ class Det:
     score: float
 
 
-def box(r0, r1, c0, c1, size=20, value=1.0):
+def _make_box(r0, r1, c0, c1, size=20, value=1.0):
     m = np.zeros((size, size), np.float32)
     m[r0:r1, c0:c1] = value
     return m
 
 
 def test_mask_center_is_mean_of_all_nonzero_pixels_soft_masks_included():
-    m = box(0, 2, 0, 2)
+    m = _make_box(0, 2, 0, 2)
     m[10, 10] = 0.01  # a faint soft pixel still counts (MOCA: nonzero of the soft mask)
     np.testing.assert_allclose(mask_center(m), [(0 + 0 + 1 + 1 + 10) / 5, (0 + 1 + 0 + 1 + 10) / 5])
 
 
 def test_new_class_takes_highest_score_same_class_takes_nearest_centre():
-    a = Det(5, box(0, 4, 0, 4), 0.6)      # top-left, centre (1.5, 1.5)
-    b = Det(5, box(14, 18, 14, 18), 0.9)  # bottom-right, more confident
-    c = Det(7, box(8, 10, 8, 10), 0.3)
+    a = Det(5, _make_box(0, 4, 0, 4), 0.6)      # top-left, centre (1.5, 1.5)
+    b = Det(5, _make_box(14, 18, 14, 18), 0.9)  # bottom-right, more confident
+    c = Det(7, _make_box(8, 10, 8, 10), 0.3)
     state = IAState()
     assert state.prev_class == 0 and np.all(state.prev_center == 0)
 
@@ -44,23 +44,23 @@ def test_new_class_takes_highest_score_same_class_takes_nearest_centre():
     np.testing.assert_allclose(state.prev_center, [15.5, 15.5])
 
     # same class again, now `a` is the most confident one but `b'` is nearest the last centre
-    a2 = Det(5, box(0, 4, 0, 4), 0.99)
-    b2 = Det(5, box(13, 17, 13, 17), 0.1)
+    a2 = Det(5, _make_box(0, 4, 0, 4), 0.99)
+    b2 = Det(5, _make_box(13, 17, 13, 17), 0.1)
     chosen, state = select_instance([a2, b2], 5, state)
     assert chosen is b2
     np.testing.assert_allclose(state.prev_center, [14.5, 14.5])
 
     # another class: highest score again, even though a nearer instance exists
-    near = Det(7, box(14, 18, 14, 18), 0.2)
-    far = Det(7, box(0, 3, 0, 3), 0.8)
+    near = Det(7, _make_box(14, 18, 14, 18), 0.2)
+    far = Det(7, _make_box(0, 3, 0, 3), 0.8)
     chosen, state = select_instance([near, far], 7, state)
     assert chosen is far and state.prev_class == 7
 
 
 def test_ia_off_always_takes_highest_score():
     state = IAState(prev_class=5, prev_center=np.array([1.5, 1.5]))
-    near = Det(5, box(0, 4, 0, 4), 0.1)
-    best = Det(5, box(14, 18, 14, 18), 0.5)
+    near = Det(5, _make_box(0, 4, 0, 4), 0.1)
+    best = Det(5, _make_box(14, 18, 14, 18), 0.5)
     chosen, new = select_instance([near, best], 5, state, ia=False)
     assert chosen is best
     chosen, _ = select_instance([near, best], 5, state, ia=True)
@@ -69,7 +69,7 @@ def test_ia_off_always_takes_highest_score():
 
 def test_no_instance_of_class_leaves_state_unchanged():
     state = IAState(prev_class=5, prev_center=np.array([3.0, 4.0]))
-    chosen, new = select_instance([Det(9, box(0, 2, 0, 2), 0.9)], 5, state)
+    chosen, new = select_instance([Det(9, _make_box(0, 2, 0, 2), 0.9)], 5, state)
     assert chosen is None
     assert new.prev_class == 5 and np.all(new.prev_center == [3.0, 4.0])
 
@@ -84,19 +84,19 @@ def test_predicted_mask_thresholds_sigmoid_at_frame_size():
 
 
 def test_tie_break_area_takes_the_largest_of_equal_scores_first_keeps_generator_order():
-    small = Det(5, box(0, 2, 0, 2), 1.0)   # the oracle's instances all score 1.0
-    large = Det(5, box(8, 18, 8, 18), 1.0)
-    other = Det(7, box(0, 20, 0, 20), 1.0)  # another class never counts
+    small = Det(5, _make_box(0, 2, 0, 2), 1.0)   # the oracle's instances all score 1.0
+    large = Det(5, _make_box(8, 18, 8, 18), 1.0)
+    other = Det(7, _make_box(0, 20, 0, 20), 1.0)  # another class never counts
     chosen, state = select_instance([small, large, other], 5, IAState(), tie_break="area")
     assert chosen is large
     np.testing.assert_allclose(state.prev_center, [12.5, 12.5])
     chosen, _ = select_instance([small, large, other], 5, IAState(), tie_break="first")
     assert chosen is small
     # a higher score still wins over a larger mask
-    best = Det(5, box(0, 1, 0, 1), 1.5)
+    best = Det(5, _make_box(0, 1, 0, 1), 1.5)
     assert select_instance([large, best], 5, IAState(), tie_break="area")[0] is best
     # the same class again: IA's nearest centre, whatever the areas
-    near = Det(5, box(11, 13, 11, 13), 1.0)
+    near = Det(5, _make_box(11, 13, 11, 13), 1.0)
     assert select_instance([small, near], 5, state, tie_break="area")[0] is near
     with pytest.raises(ValueError, match="eval.tie_break"):
         select_instance([small], 5, IAState(), tie_break="biggest")
@@ -107,7 +107,7 @@ def test_mask_shape_box_hands_over_the_box_and_picks_other_objects():
     (`eval.mask_shape=box`). On a hand-built frame a diagonal knife on a countertop: its
     instance mask selects the knife, its box mostly covers the countertop, which ALFRED's IoU
     rule then selects. And instance association keeps the box's centre, not the pixels'."""
-    w = World(kitchen_scene())
+    w = World(make_kitchen_scene())
     knife, counter = the(w, "Knife"), the(w, "CounterTop")
     inst = np.zeros((12, 12), np.int32)
     inst[4:] = w.instance_of[counter]
@@ -130,7 +130,7 @@ def test_mask_shape_box_hands_over_the_box_and_picks_other_objects():
     # pixels, but nearer the L's box than the square.
     ell = np.zeros((12, 12), bool)
     ell[0, :10] = ell[:10, 0] = True
-    square = box(4, 7, 4, 7, size=12)
+    square = _make_box(4, 7, 4, 7, size=12)
     cands = [Det(5, ell, 0.5), Det(5, square, 0.5)]
     last = IAState(prev_class=5, prev_center=np.array([4.0, 4.0]))
     assert select_instance(cands, 5, last, mask_shape="instance")[0] is cands[1]

@@ -8,7 +8,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from moca_jax.agent.policy import language_batch
 from moca_jax.config import load_config
+from moca_jax.data.vocab import WordVocab
+from moca_jax.models import build_model
 
 REPO = Path(__file__).resolve().parents[2]
 # what a width-8 ResNet-18 gives at 32x32 (perception.random_encoder(32, width=8))
@@ -17,12 +20,8 @@ WORDS = "put the apple in fridge walk to look at mug turn left and ahead table n
 
 
 @functools.lru_cache(maxsize=None)
-def tiny_model(*overrides: str):
+def make_tiny_model(*overrides: str):
     """(cfg, vocab, params) of configs/tiny.py with random weights."""
-    from moca_jax.agent.policy import language_batch
-    from moca_jax.data.vocab import WordVocab
-    from moca_jax.models import build_model
-
     cfg = load_config(REPO / "configs" / "tiny.py", list(overrides))
     vocab = WordVocab.build([WORDS])
     model = build_model(cfg.model, len(vocab), train=False)

@@ -13,8 +13,8 @@ from moca_jax.data import rle
 SIZE = 300
 
 
-def low_action(action: str, high_idx: int, object_id: str = "Apple|+01.00|+00.90|-01.00",
-               receptacle: str = "CounterTop|+01.00|+00.90|-01.00", box=(10, 20, 14, 23)) -> dict:
+def _make_low_action(action: str, high_idx: int, object_id: str = "Apple|+01.00|+00.90|-01.00",
+                     receptacle: str = "CounterTop|+01.00|+00.90|-01.00", box=(10, 20, 14, 23)) -> dict:
     api = {"action": API_ACTION[action], "forceAction": True}
     args: dict = {}
     if has_interaction(action):
@@ -38,7 +38,7 @@ def make_traj(segments: list[list[str]], *, n_descs: int | None = None, with_end
     if with_end:
         high.append({"high_idx": len(high), "discrete_action": {"action": "NoOp", "args": []},
                      "planner_action": {"action": "End", "value": 1}})
-    low = [low_action(a, i) for i, seg in enumerate(segments) for a in seg]
+    low = [_make_low_action(a, i) for i, seg in enumerate(segments) for a in seg]
     n_descs = len(segments) if n_descs is None else n_descs
     words = ["walk", "to", "the", "counter", "pick", "up", "apple", "turn", "left", "right"]
     anns = [{"assignment_id": f"A{r}", "task_desc": task_desc, "votes": [1],
@@ -59,7 +59,7 @@ def make_traj(segments: list[list[str]], *, n_descs: int | None = None, with_end
     }
 
 
-def images_for(counts: list[int]) -> list[dict]:
+def make_images(counts: list[int]) -> list[dict]:
     """traj_data['images'] with `counts[k]` images for low action k (smooth navigation, delays),
     as ALFRED's full release lists them."""
     out = []
@@ -71,7 +71,7 @@ def images_for(counts: list[int]) -> list[dict]:
 NAV = ["MoveAhead_25", "RotateLeft_90", "LookDown_15", "RotateRight_90"]
 
 
-def random_segments(rng: np.random.Generator, max_len: int = 12) -> list[list[str]]:
+def make_random_segments(rng: np.random.Generator, max_len: int = 12) -> list[list[str]]:
     """Goto (nav actions), Pickup, Goto, Put: lengths vary with the generator."""
     def nav():
         return [NAV[int(i)] for i in rng.integers(0, len(NAV), size=int(rng.integers(1, max_len)))]

@@ -8,14 +8,14 @@ import pytest
 from moca_jax.data import augment as A
 
 
-def _ramp(h=16, w=16):
+def _make_ramp(h=16, w=16):
     """A known image: distinct values per pixel and channel."""
     y, x = np.mgrid[:h, :w]
     return np.stack([(x * 16) % 256, (y * 16) % 256, (x + y * w) % 256], -1).astype(np.uint8)
 
 
 def test_invert_posterize_solarize():
-    img = _ramp()
+    img = _make_ramp()
     assert np.array_equal(A.invert(img), 255 - img)
     for bits in (1, 4, 7, 8):
         out = A.posterize(img, bits)
@@ -30,7 +30,7 @@ def test_invert_posterize_solarize():
 
 
 def test_autocontrast_and_equalize():
-    img = (_ramp() // 4 + 40).astype(np.uint8)  # values in [40, 103]
+    img = (_make_ramp() // 4 + 40).astype(np.uint8)  # values in [40, 103]
     out = A.autocontrast(img)
     for c in range(3):
         assert out[..., c].min() == 0 and out[..., c].max() == 255
@@ -50,7 +50,7 @@ def test_autocontrast_and_equalize():
 
 
 def test_enhance_operations():
-    img = _ramp()
+    img = _make_ramp()
     grey = A.color(img, 0.0)
     assert np.array_equal(grey[..., 0], grey[..., 1]) and np.array_equal(grey[..., 1], grey[..., 2])
     assert np.array_equal(A.color(img, 1.0), img)
@@ -67,7 +67,7 @@ def test_enhance_operations():
 
 
 def test_geometric_operations():
-    img = _ramp()
+    img = _make_ramp()
     assert np.array_equal(A.rotate(img, 90), np.rot90(img, 1))  # counter-clockwise
     assert np.array_equal(A.rotate(img, 0), img)
     t = A.translate_x(img, 3)
@@ -83,7 +83,7 @@ def test_geometric_operations():
 
 
 def test_color_swap_permutes_channels_and_covers_all_perms():
-    img = _ramp()
+    img = _make_ramp()
     seen = set()
     for i in range(60):
         out = A.color_swap(img, np.random.default_rng(i))
@@ -108,7 +108,7 @@ def test_policy_is_deterministic_and_varies_per_frame():
 
 
 def test_every_subpolicy_runs_and_keeps_shape():
-    img = _ramp(20, 28)
+    img = _make_ramp(20, 28)
     for i in range(len(A.IMAGENET_POLICY)):
         out = A.apply_subpolicy(img, i, np.random.default_rng(i))
         assert out.shape == img.shape and out.dtype == np.uint8
@@ -126,7 +126,7 @@ def test_variant_names_are_checked():
 def test_matches_pillow_where_installed():
     """The operations are PIL's (ImageOps/ImageEnhance/transform), bit for bit; runs where Pillow is."""
     Image = pytest.importorskip("PIL.Image")
-    from PIL import ImageEnhance, ImageOps
+    from PIL import ImageEnhance, ImageOps  # optional: only once importorskip found Pillow
 
     img = (np.random.default_rng(0).integers(0, 256, (40, 52, 3)) // 2 + 40).astype(np.uint8)
     P = Image.fromarray(img)

@@ -13,7 +13,7 @@ from moca_jax.data import preprocess as pp
 from moca_jax.data.features import FeatureStore
 from moca_jax.data.schema import DataError
 
-from tests.data.synth import make_traj, random_segments, write_root
+from tests.data.synth import make_random_segments, make_traj, write_root
 
 GRID = (2, 2, 3)  # tiny (h, w, C) features
 VARIANTS = ("orig", "colorswap1", "autoaug1")
@@ -22,10 +22,10 @@ VARIANTS = ("orig", "colorswap1", "autoaug1")
 @pytest.fixture(scope="module")
 def root(tmp_path_factory):
     rng = np.random.default_rng(1)
-    trajs = {"train": [make_traj(random_segments(rng, max_len=14), n_anns=int(rng.integers(1, 3)), seed=i,
+    trajs = {"train": [make_traj(make_random_segments(rng, max_len=14), n_anns=int(rng.integers(1, 3)), seed=i,
                                  task_desc=" ".join(["put the apple"] * int(rng.integers(1, 4))))
                        for i in range(9)],
-             "valid_seen": [make_traj(random_segments(rng), seed=100 + i) for i in range(3)]}
+             "valid_seen": [make_traj(make_random_segments(rng), seed=100 + i) for i in range(3)]}
     root = write_root(tmp_path_factory.mktemp("batching") / "sim", trajs)
     res = pp.preprocess_root(root, None, ["train", "valid_seen"], progress=False)
     # Feature value = 1000 * variant + row, so every frame says where it came from.

@@ -58,7 +58,7 @@ def test_feat_conv_conversion(tmp_path):
     np.testing.assert_array_equal(read_feat_conv(tmp_path / "pano.npy"), (chw * 2).transpose(0, 2, 3, 1))
     with pytest.raises(FeatureError, match="6 rows for a trajectory of 8 low actions"):
         convert_feat_conv(tmp_path / "feat_conv.npy", tmp_path / "x.npy", length=9)
-    try:
+    try:  # torch is optional: only where it is absent is the message checked
         import torch  # noqa: F401
     except ImportError:
         (tmp_path / "feat_conv.pt").write_bytes(b"x")

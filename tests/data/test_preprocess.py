@@ -5,14 +5,16 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from moca_jax.alfred_spec import ACTION_TO_ID, CLASS_TO_ID, STOP_ID, class_label_from_object_id
 from moca_jax.data import preprocess as pp
+from moca_jax.data.batching import make_samples
 from moca_jax.data.schema import DataError
 from moca_jax.data.vocab import GOAL_ID, STOP_ID as WORD_STOP_ID, WordVocab
 
-from tests.data.synth import make_traj, random_segments, write_root
+from tests.data.synth import make_random_segments, make_traj, write_root
 
 MERGE_TASK = "pick_two_obj_and_place-AppleSliced-None-CounterTop-10/trial_T20190907_061009_396474"
 NO_END_TASK = "pick_clean_then_place_in_recep-Cloth-None-CounterTop-424/trial_T20190908_100512_362932"
@@ -115,11 +117,9 @@ def test_irregular_annotations_are_named():
 
 @pytest.fixture
 def sim_root(tmp_path):
-    import numpy as np
-
     rng = np.random.default_rng(0)
-    trajs = {"train": [make_traj(random_segments(rng), n_anns=2, seed=i) for i in range(3)],
-             "valid_seen": [make_traj(random_segments(rng), seed=10)]}
+    trajs = {"train": [make_traj(make_random_segments(rng), n_anns=2, seed=i) for i in range(3)],
+             "valid_seen": [make_traj(make_random_segments(rng), seed=10)]}
     return write_root(tmp_path / "sim", trajs)
 
 
@@ -190,6 +190,5 @@ def test_test_splits_get_language_only(tmp_path):
     (row,) = res.splits["tests_seen"].rows
     rec = json.loads((root / row["pp"]).read_text())
     assert set(rec["num"]) == {"lang_goal", "lang_instr"} and "length" not in row
-    from moca_jax.data.batching import make_samples
     with pytest.raises(DataError, match="has no expert actions"):
         make_samples(res.splits["tests_seen"])

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from moca_jax.data import schema
+from moca_jax.data.preprocess import numericalize
 from moca_jax.data.schema import DataError, iter_split, load_splits, load_traj, save_traj, validate_traj
+from moca_jax.data.vocab import WordVocab
 
 from tests.data.synth import make_traj, write_root
 
@@ -174,9 +176,6 @@ def _paths(obj, prefix=()):
 def test_any_corruption_is_a_data_error_or_harmless(tmp_path, traj):
     """Deleting or retyping any single field never crashes the reader or the preprocessing with
     anything but a DataError (the one clear error a user should see)."""
-    from moca_jax.data.preprocess import numericalize
-    from moca_jax.data.vocab import WordVocab
-
     rng = np.random.default_rng(0)
     positions = [p for p in _paths(traj) if "mask" not in p or len(p) <= p.index("mask") + 2]
     vocab = WordVocab.build([])

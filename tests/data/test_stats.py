@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from moca_jax.data.__main__ import main
 from moca_jax.data.schema import DataError
 from moca_jax.data.stats import root_stats
 
-from tests.data.synth import make_traj, random_segments, write_root
+from tests.data.synth import make_random_segments, make_traj, write_root
 
 # ALFRED's published counts.
 PUBLISHED = {
@@ -58,8 +59,9 @@ def test_preprocess_cli_on_valid_seen(valid_copy, valid_pp, tmp_path, capsys):
 
 def test_simulator_style_root_and_shapes(tmp_path, capsys):
     rng = np.random.default_rng(3)
-    root = write_root(tmp_path / "sim", {"train": [make_traj(random_segments(rng), n_anns=2, seed=i) for i in range(4)],
-                                         "valid_seen": [make_traj(random_segments(rng), seed=9)]})
+    root = write_root(tmp_path / "sim", {"train": [make_traj(make_random_segments(rng), n_anns=2, seed=i)
+                                                   for i in range(4)],
+                                         "valid_seen": [make_traj(make_random_segments(rng), seed=9)]})
     stats = root_stats(root, progress=False)  # finds <root>/splits.json
     assert (stats["train"].trajectories, stats["train"].annotations) == (4, 8)
     assert stats["train"].interaction_classes == {"Apple": 4, "CounterTop": 4}
@@ -82,9 +84,8 @@ def test_errors_and_help(tmp_path, capsys):
 
 def test_preprocess_cli_without_train_files_builds_the_vocab_from_the_split(tmp_path, capsys):
     rng = np.random.default_rng(4)
-    root = write_root(tmp_path / "part", {"train": [make_traj(random_segments(rng))],
-                                          "valid_seen": [make_traj(random_segments(rng), seed=1)]})
-    import shutil
+    root = write_root(tmp_path / "part", {"train": [make_traj(make_random_segments(rng))],
+                                          "valid_seen": [make_traj(make_random_segments(rng), seed=1)]})
     shutil.rmtree(root / "train")  # as when only valid_seen was extracted
     assert main(["preprocess", "--root", str(root), "--split", "valid_seen", "--no-progress"]) == 0
     captured = capsys.readouterr()

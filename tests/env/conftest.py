@@ -1,8 +1,8 @@
 """The hand-built test kitchen of the env tests (and of tests/agent/test_ocl_ia.py).
 
 Both kitchens stand on the same fixtures: a countertop with a microwave, a fridge and a sink
-with its basin and faucet. `kitchen_scene` puts the small objects on the counter and in the
-fridge (the world-rule tests); `kitchen_world` adds a second counter and a dining table that
+with its basin and faucet. `make_kitchen_scene` puts the small objects on the counter and in the
+fridge (the world-rule tests); `make_kitchen_world` adds a second counter and a dining table that
 holds them (the goal-condition tests).
 """
 
@@ -12,7 +12,7 @@ from moca_jax.env import World
 from moca_jax.env.scene import AgentPose, Scene, SceneObject, build_scene, new_object
 
 
-def kitchen_fixtures() -> tuple[SceneObject, ...]:
+def _make_kitchen_fixtures() -> tuple[SceneObject, ...]:
     """(counter, microwave, fridge, sink, basin, faucet), at the same places in both kitchens."""
     counter = new_object("CounterTop", 1.0, 0.0, 0.31, size=(2.0, 0.92, 0.62))
     micro = new_object("Microwave", 0.5, 0.92, 0.25, support=counter.object_id)
@@ -24,10 +24,10 @@ def kitchen_fixtures() -> tuple[SceneObject, ...]:
     return counter, micro, fridge, sink, basin, faucet
 
 
-def kitchen_scene() -> Scene:
+def make_kitchen_scene() -> Scene:
     """The fixtures, a window, an apple, a knife and a dirty mug on the counter, an egg in the
     fridge; the agent starts facing the counter."""
-    counter, micro, fridge, sink, basin, faucet = kitchen_fixtures()
+    counter, micro, fridge, sink, basin, faucet = _make_kitchen_fixtures()
     window = new_object("Window", 2.0, 1.2, 3.99, size=(1.0, 0.9, 0.02), facing=180)
     t = counter.object_id
     objs = [counter, micro, fridge, sink, basin, faucet, window,
@@ -37,10 +37,10 @@ def kitchen_scene() -> Scene:
     return build_scene(objs, width=4.5, depth=4.0, scene_num=1, start=AgentPose(1.5, 1.25, 180, 30))
 
 
-def kitchen_world() -> World:
+def make_kitchen_world() -> World:
     """The fixtures, a second counter and a dining table with two apples, a knife, two mugs, a
     bowl and a potato on it."""
-    counter, micro, fridge, sink, basin, faucet = kitchen_fixtures()
+    counter, micro, fridge, sink, basin, faucet = _make_kitchen_fixtures()
     counter2 = new_object("CounterTop", 4.19, 0.0, 2.0, size=(0.62, 0.92, 1.5))
     table = new_object("DiningTable", 2.0, 0.0, 2.5)
     t = table.object_id

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from moca_jax import alfred_spec as spec
+from moca_jax.env import Env, expert_trajectory, iter_trajectory_frames, sample_task
+from moca_jax.env import objects as cat
 from moca_jax.env import scene as scenelib
 from moca_jax.env.objects import CATALOGUE
 from moca_jax.env.generate import generate_dataset, iter_split_trajs, replay_dataset
@@ -181,9 +183,6 @@ def test_plans_have_alfreds_shape(dataset):
 
 
 def test_sampler_balances_types_and_respects_affordances():
-    from moca_jax.env import objects as cat
-    from moca_jax.env.sampler import sample_task
-
     tasks = [sample_task("train", i, 5) for i in range(35)] + [sample_task("valid_unseen", i, 5) for i in range(14)]
     by_type = Counter(t.task_type for t in tasks)
     assert set(by_type.values()) <= {5, 7} and set(by_type) == set(spec.TASK_TYPES)  # 5 train + 2 unseen each
@@ -216,8 +215,6 @@ def test_the_expert_slices_inside_a_full_container_and_every_capacity_holds():
     """Where the object to slice lies in a Pan, Bowl, Plate or Pot, the pieces that container has
     no room for go next to it: the expert plans with that rule and its trajectory replays with
     no receptacle ever over its capacity."""
-    from moca_jax.env import Env, expert_trajectory, iter_trajectory_frames, sample_task
-
     for index in range(40):  # the first sliced training task (seed 0) that slices in a container
         if not sample_task("train", index, 0).object_sliced:
             continue

@@ -15,7 +15,7 @@ STEPS = 220
 S = 80
 
 
-def random_mask(rng, obs, world):
+def _random_mask(rng, obs, world):
     r = rng.random()
     if r < 0.55 and obs.objects:
         near = [i for i, (oid, _) in obs.objects.items() if oid in world.visible_ids]
@@ -38,7 +38,7 @@ def random_mask(rng, obs, world):
     return rng.random((S // 2, S)) < 0.5  # wrong shape
 
 
-def plausible_action(world, oid, rng):
+def _plausible_action(world, oid, rng):
     o = world.objects[oid]
     c = o.cls
     options = []
@@ -55,7 +55,7 @@ def plausible_action(world, oid, rng):
     return options[rng.integers(len(options))] if options else "PickupObject"
 
 
-def scripted_slice(env):
+def _scripted_slice(env):
     """Yield (action, target) to pick up a knife and slice something, teleporting between."""
     w = env.world
     knives = [k for k, o in w.objects.items() if o.object_type in ("Knife", "ButterKnife") and not w.is_hidden(k)]
@@ -77,7 +77,7 @@ def scripted_slice(env):
         return
 
 
-def check_invariants(world, obs, before_ids):
+def _check_invariants(world, obs, before_ids):
     objs = world.objects
     ids = set(objs)
     # nothing lost or duplicated: only slicing replaces an object by its pieces
@@ -119,12 +119,12 @@ def test_random_actions_keep_the_invariants():
             world = env.world
             if step == STEPS // 2 and world.held is None:
                 # once per scene a scripted knife -> slice episode, so slicing is always exercised
-                for a, oid in scripted_slice(env):
+                for a, oid in _scripted_slice(env):
                     before_ids = set(world.objects)
                     obs, info = env.step(a, env.observation().mask_of(oid))
                     if info.success:
                         n_success[a] += 1
-                    check_invariants(world, obs, before_ids)
+                    _check_invariants(world, obs, before_ids)
             before_ids = set(world.objects)
             before = obs
             if rng.random() < 0.05:  # jump next to a random object so that interactions happen
@@ -149,10 +149,10 @@ def test_random_actions_keep_the_invariants():
                 a = alfred_spec.INTERACT_ACTIONS[rng.integers(7)]
             else:  # an action that suits a visible object, with its exact mask
                 oid = near[rng.integers(len(near))]
-                a = plausible_action(world, oid, rng)
+                a = _plausible_action(world, oid, rng)
             mask = None
             if alfred_spec.has_interaction(a):
-                mask = obs.mask_of(oid) if r >= 0.7 and near else random_mask(rng, obs, world)
+                mask = obs.mask_of(oid) if r >= 0.7 and near else _random_mask(rng, obs, world)
             if rng.random() < 0.01:
                 a = "<<seg>>"
             obs, info = env.step(a, mask)
@@ -161,7 +161,7 @@ def test_random_actions_keep_the_invariants():
                 n_success[a] += 1
             else:  # a failed action changes nothing: the next frame is pixel-identical
                 assert np.array_equal(obs.rgb, before.rgb)
-            check_invariants(world, obs, before_ids)
+            _check_invariants(world, obs, before_ids)
             for t in tasks:
                 s, ts = goal_conditions_met(world, t)
                 assert 0 <= s <= ts
@@ -176,7 +176,7 @@ GUIDED_SCENES = (1, 5, 10, 17, 22, 28, 219, 424)  # kitchens (slicing), seen and
 GUIDED_STEPS = 15
 
 
-def guided_step(env, action, oid):
+def _guided_step(env, action, oid):
     """Teleport to the best pose that sees `oid`, act on it with its true mask, check the
     invariants: the StepInfo, or None when no pose sees it."""
     w = env.world
@@ -187,11 +187,11 @@ def guided_step(env, action, oid):
     obs = env.teleport(poses[0])
     obs, info = env.step(action, obs.mask_of(oid))
     assert isinstance(info.error, str) and info.success == (info.error == "")
-    check_invariants(w, obs, before_ids)
+    _check_invariants(w, obs, before_ids)
     return info
 
 
-def slice_in_a_container(env, rng):
+def _slice_in_a_container(env, rng):
     """Slice something sliceable inside a capacity-limited container (Pan, Bowl, Plate, Pot,
     Microwave), putting it into an empty one first if it is in none: how many pieces the
     container kept and how many went next to it, or None when the poses did not allow it."""
@@ -203,7 +203,7 @@ def slice_in_a_container(env, rng):
                   and cat.can_hold(w.objects[b].object_type, w.objects[f].object_type))]
 
     def done(action, oid):
-        info = guided_step(env, action, oid)
+        info = _guided_step(env, action, oid)
         return info is not None and info.success
 
     for n in rng.permutation(len(pairs))[:3]:
@@ -231,7 +231,7 @@ def test_guided_actions_with_true_masks_keep_the_invariants():
         env.reset_scene(generate_scene(num, int(rng.integers(1000))))
         w = env.world
         if w.scene.room_kind == "kitchen":
-            sliced_in.append(slice_in_a_container(env, rng))
+            sliced_in.append(_slice_in_a_container(env, rng))
         for _ in range(GUIDED_STEPS):
             pool = [k for k, o in w.objects.items() if o.cls.interactable and not w.is_hidden(k)
                     and not w.is_held(k)]
@@ -240,8 +240,8 @@ def test_guided_actions_with_true_masks_keep_the_invariants():
                 pool = [k for k in pool if cat.can_hold(w.objects[k].object_type, held)
                         or (held in cat.KNIVES and w.objects[k].cls.sliceable)] or pool
             oid = pool[rng.integers(len(pool))]
-            action = plausible_action(w, oid, rng)
-            info = guided_step(env, action, oid)
+            action = _plausible_action(w, oid, rng)
+            info = _guided_step(env, action, oid)
             if info is not None and info.success:
                 n_success[action] += 1
     # the guided half reaches what random masks rarely do

@@ -4,6 +4,7 @@ CLI, full Env replay, and the episode GIF."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
@@ -35,8 +36,6 @@ def test_same_seed_same_files_and_parallel_equals_serial(serial, tmp_path):
 
 
 def test_rerun_after_a_crash_finishes_the_rest(serial, tmp_path):
-    import shutil
-
     root = tmp_path / "crashed"
     shutil.copytree(serial, root)
     want = _files(serial)

@@ -15,7 +15,7 @@ from moca_jax.env.scene import GRID, SceneError, footprint
 from moca_jax.env.scene import grounded as gs
 
 
-def _low(action, high_idx=0, **api):
+def _make_low(action, high_idx=0, **api):
     discrete = {"MoveAhead": "MoveAhead_25", "RotateLeft": "RotateLeft_90", "RotateRight": "RotateRight_90",
                 "LookDown": "LookDown_15", "LookUp": "LookUp_15"}.get(action, action)
     return {"high_idx": high_idx, "api_action": {"action": action, **api}, "discrete_action": {"action": discrete}}
@@ -25,12 +25,12 @@ COUNTER = "CounterTop|+00.00|+00.95|+02.00"  # its objectId stands 2 m west of w
 APPLE = "Apple|+01.50|+00.95|+01.60"
 
 
-def hand_traj() -> dict:
+def _make_hand_traj() -> dict:
     """Start at (1.0, 0.5) facing +z; walk 3 cells north, turn left (to -x), turn back right, look
     down, pick up an apple from the counter, put it back."""
-    lows = [_low("MoveAhead"), _low("MoveAhead"), _low("MoveAhead"), _low("RotateLeft"), _low("RotateRight"),
-            _low("LookDown"), _low("PickupObject", 1, objectId=APPLE),
-            _low("PutObject", 2, objectId=APPLE, receptacleObjectId=COUNTER)]
+    lows = [_make_low("MoveAhead"), _make_low("MoveAhead"), _make_low("MoveAhead"), _make_low("RotateLeft"),
+            _make_low("RotateRight"), _make_low("LookDown"), _make_low("PickupObject", 1, objectId=APPLE),
+            _make_low("PutObject", 2, objectId=APPLE, receptacleObjectId=COUNTER)]
     pickup = {"action": "PickupObject", "objectId": APPLE,
               "coordinateObjectId": ["Apple", [6.0, 6.0, 6.4, 6.4, 3.8, 3.8]],
               "coordinateReceptacleObjectId": ["CounterTop", [0.0, 0.0, 8.0, 8.0, 3.8, 3.8]]}
@@ -56,12 +56,12 @@ def hand_traj() -> dict:
 
 
 def test_replay_poses_walk_the_grid_from_init_action():
-    poses = gs.replay_poses(hand_traj())
+    poses = gs.replay_poses(_make_hand_traj())
     assert len(poses) == 9  # before each of the 8 low actions, then after the last
     assert [(p.x, p.z) for p in poses[:4]] == [(1.0, 0.5), (1.0, 0.75), (1.0, 1.0), (1.0, 1.25)]  # 0 = +z
     assert [p.rotation for p in poses[3:6]] == [0, 270, 0]
     assert poses[6].horizon == 45 and poses[8] == poses[6]  # interactions leave the pose alone
-    bad = hand_traj()
+    bad = _make_hand_traj()
     bad["scene"]["init_action"]["horizon"] = 20
     with pytest.raises(SceneError, match="horizon"):
         gs.replay_poses(bad)
@@ -69,7 +69,7 @@ def test_replay_poses_walk_the_grid_from_init_action():
 
 def test_fixtures_fit_the_poses_that_use_them():
     ev = gs.FloorPlanEvidence(1)
-    ev.add(hand_traj())
+    ev.add(_make_hand_traj())
     assert ev.cells == {(4, 2), (4, 3), (4, 4), (4, 5)}  # x = 1.0 m; z = 0.5 .. 1.25 m
     scene = gs.build_floor_plan(ev)
     counter = scene.object(COUNTER)
@@ -88,13 +88,13 @@ def test_fixtures_fit_the_poses_that_use_them():
 
 def test_hand_written_trajectory_replays_to_its_goal_and_scene_files_round_trip(tmp_path):
     ev = gs.FloorPlanEvidence(1)
-    ev.add(hand_traj())
+    ev.add(_make_hand_traj())
     floor = gs.build_floor_plan(ev)
     path = tmp_path / "FloorPlan1.json"
     path.write_text(json.dumps(gs.scene_to_json(floor)))
     again = gs.load_floor_plan(tmp_path, 1)
     assert again.objects == floor.objects and (again.navigable == floor.navigable).all()
-    r = replay_trajectory(Env(300), again, hand_traj())
+    r = replay_trajectory(Env(300), again, _make_hand_traj())
     assert r["success"] and (r["met"], r["total"]) == (1, 1), r
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
+
+from moca_jax import alfred_spec
 from moca_jax.env.language import (StepInfo, annotate, describe_path, names_for,
                                    path_segments, tokenize)
 from moca_jax.env import language
@@ -12,7 +15,7 @@ from moca_jax.env.tasks import Task
 L, R, F, D, U = "RotateLeft_90", "RotateRight_90", "MoveAhead_25", "LookDown_15", "LookUp_15"
 
 
-def _steps(nav0=(L, F, F, R, F), nav1=(R, R, F, F, F, F, F, F)):
+def _make_steps(nav0=(L, F, F, R, F), nav1=(R, R, F, F, F, F, F, F)):
     return [StepInfo("GotoLocation", "CounterTop", nav=tuple(nav0)),
             StepInfo("PickupObject", "Apple", recep="CounterTop"),
             StepInfo("GotoLocation", "Fridge", nav=tuple(nav1)),
@@ -25,7 +28,7 @@ TASK = Task("pick_cool_then_place_in_recep", "Apple", "DiningTable")
 
 
 def test_three_annotations_one_sentence_per_subgoal():
-    steps = _steps()
+    steps = _make_steps()
     anns = annotate(TASK, steps, n=3, seed=7)
     assert len(anns) == 3
     for a in anns:
@@ -49,8 +52,6 @@ def _turn_words(text):
 
 
 def test_navigation_descriptions_follow_the_actual_turns():
-    import numpy as np
-
     for seed in range(20):
         ann = language._Annotator(np.random.default_rng(seed), precise=bool(seed % 2))
         t = describe_path(ann, (L, F, F, F, R, F, F), "SinkBasin")
@@ -66,8 +67,8 @@ def test_navigation_descriptions_follow_the_actual_turns():
 
 def test_goal_sentence_does_not_determine_the_path():
     """Same task, different walks: same goal sentences, different step instructions."""
-    a = annotate(TASK, _steps(), n=3, seed=1)
-    b = annotate(TASK, _steps(nav0=(R, F, L, F, F), nav1=(L, F, F)), n=3, seed=1)
+    a = annotate(TASK, _make_steps(), n=3, seed=1)
+    b = annotate(TASK, _make_steps(nav0=(R, F, L, F, F), nav1=(L, F, F)), n=3, seed=1)
     assert [x["task_desc"] for x in a] == [x["task_desc"] for x in b]
     assert [x["high_descs"][0] for x in a] != [x["high_descs"][0] for x in b]
 
@@ -80,19 +81,17 @@ def test_names_people_use():
     assert language.camel_words("TVStand") == "tv stand"
     seen = set()
     for seed in range(30):
-        for ann in annotate(TASK, _steps(), n=3, seed=seed):
+        for ann in annotate(TASK, _make_steps(), n=3, seed=seed):
             seen.update(tokenize(" ".join(ann["high_descs"] + [ann["task_desc"]])))
     assert {"fridge", "refrigerator"} <= seen
 
 
 def test_every_task_type_has_a_goal_sentence():
-    from moca_jax import alfred_spec
-
     for tt in alfred_spec.TASK_TYPES:
         task = Task(tt, "Apple", "" if tt.startswith("look") else "CounterTop",
                         "Bowl" if "movable" in tt else "", "DeskLamp" if tt.startswith("look") else "",
                         object_sliced=not tt.startswith("look"))
-        for ann in annotate(task, _steps(), n=3, seed=0):
+        for ann in annotate(task, _make_steps(), n=3, seed=0):
             assert len(tokenize(ann["task_desc"])) >= 4
 
 

@@ -13,7 +13,7 @@ from moca_jax.env.trajectory import rle_encode
 S = 96  # small frames keep these tests fast
 
 
-def start(num, seed=0, size=S):
+def _make_env(num, seed=0, size=S):
     env = Env(size)
     env.reset_scene(generate_scene(num, seed))
     return env
@@ -22,19 +22,19 @@ def start(num, seed=0, size=S):
 def test_same_seed_same_frames_byte_for_byte():
     frames = []
     for _ in range(2):
-        env = start(12, 2)
+        env = _make_env(12, 2)
         seq = [env.observation()]
         for a in ("RotateLeft_90", "MoveAhead_25", "LookDown_15", "RotateRight_90", "MoveAhead_25"):
             seq.append(env.step(a)[0])
         frames.append(seq)
     for a, b in zip(*frames):
         assert a.rgb.tobytes() == b.rgb.tobytes() and a.instances.tobytes() == b.instances.tobytes()
-    other = start(12, 3).observation()
+    other = _make_env(12, 3).observation()
     assert other.rgb.dtype == np.uint8 and other.rgb.shape == (S, S, 3) and other.instances.dtype == np.int32
 
 
 def test_blocked_move_ahead_leaves_the_frame_pixel_identical():
-    env = start(305)
+    env = _make_env(305)
     before = None
     for _ in range(40):  # walk until something blocks
         before = env.observation()
@@ -50,7 +50,7 @@ def test_blocked_move_ahead_leaves_the_frame_pixel_identical():
 
 
 def test_instances_name_objects_and_classes():
-    env = start(2, 0, 160)
+    env = _make_env(2, 0, 160)
     seen = set()
     cells = env.scene.navigable_cells()
     for k in range(0, len(cells), max(1, len(cells) // 12)):
@@ -66,7 +66,7 @@ def test_instances_name_objects_and_classes():
 
 
 def test_closed_containers_hide_their_contents():
-    env = start(2, 0, 128)
+    env = _make_env(2, 0, 128)
     w = env.world
     fridge = next(k for k, o in w.objects.items() if o.object_type == "Fridge")
     inside = w.contents(fridge)
@@ -87,7 +87,7 @@ def test_closed_containers_hide_their_contents():
 
 
 def test_frame_size_and_appearance_vary():
-    env = start(2, 0, 64)
+    env = _make_env(2, 0, 64)
     assert env.observation().rgb.shape == (64, 64, 3)
     # the same class gets different colours in different scenes: colour is not a class key
     colours = {generate_scene(n, 0).objects[0].colour for n in (1, 2, 3, 4)}
@@ -108,7 +108,7 @@ def test_lamp_light_changes_the_frame():
     assert env.world.is_visible(lamp)
 
 
-def _replay_traj(env: Env):
+def _make_replay_traj(env: Env):
     """A small trajectory: from a pose that sees an apple, pick it up and walk off."""
     w = env.world
     apple = next(k for k in w.objects if k.startswith("Apple|") and not w.is_hidden(k))
@@ -132,8 +132,8 @@ def _replay_traj(env: Env):
 
 
 def test_iter_trajectory_frames_replays_the_same_frames():
-    env = start(2, 0)
-    traj, frames = _replay_traj(env)
+    env = _make_env(2, 0)
+    traj, frames = _make_replay_traj(env)
     replay = list(iter_trajectory_frames(traj, S))
     assert len(replay) == len(traj["plan"]["low_actions"]) + 1
     for a, b in zip(replay, frames):
@@ -149,8 +149,8 @@ def test_iter_trajectory_frames_replays_the_same_frames():
 
 
 def test_env_task_queries_after_replay():
-    env = start(2, 0)
-    traj, _ = _replay_traj(env)
+    env = _make_env(2, 0)
+    traj, _ = _make_replay_traj(env)
     apple = traj["plan"]["low_actions"][1]["discrete_action"]  # the PickupObject step
     assert apple["action"] == "PickupObject"
     target = env.world.held

@@ -7,7 +7,7 @@ import pytest
 from moca_jax.env.show import write_gif, write_mp4, write_video
 
 
-def _frames(n=5, h=41, w=30):
+def _make_frames(n=5, h=41, w=30):
     frames = []
     for k in range(n):
         f = np.zeros((h, w, 3), np.uint8)
@@ -17,7 +17,7 @@ def _frames(n=5, h=41, w=30):
 
 
 def test_gif_keeps_every_frame_its_colours_and_loops(tmp_path):
-    frames = _frames()
+    frames = _make_frames()
     path = write_gif(tmp_path / "a.gif", frames, fps=5)
     ok, anim = cv2.imreadanimation(str(path))
     assert ok and len(anim.frames) == len(frames) and anim.loop_count == 0
@@ -30,7 +30,7 @@ def test_gif_keeps_every_frame_its_colours_and_loops(tmp_path):
 
 
 def test_mp4_keeps_every_frame_at_an_even_size(tmp_path):
-    path = write_video(tmp_path / "a.mp4", _frames(h=41, w=30), fps=4)
+    path = write_video(tmp_path / "a.mp4", _make_frames(h=41, w=30), fps=4)
     cap = cv2.VideoCapture(str(path))
     shapes = []
     while True:
@@ -44,9 +44,9 @@ def test_mp4_keeps_every_frame_at_an_even_size(tmp_path):
 
 def test_bad_input_is_one_clear_error(tmp_path):
     with pytest.raises(ValueError, match="expected a .gif or .mp4"):
-        write_video(tmp_path / "a.avi", _frames())
+        write_video(tmp_path / "a.avi", _make_frames())
     with pytest.raises(ValueError, match="differs"):
-        write_mp4(tmp_path / "a.mp4", _frames(2) + _frames(1, h=10))
+        write_mp4(tmp_path / "a.mp4", _make_frames(2) + _make_frames(1, h=10))
     with pytest.raises(ValueError, match="no frames"):
         write_gif(tmp_path / "a.gif", [])
     assert list(tmp_path.iterdir()) == []

@@ -20,7 +20,7 @@ from moca_jax.env.trajectory import SIMULATOR_VERSION
 GOLDEN = ("2026.12.17", "8ced9567d7c13cb3")
 
 
-def output_digest(root) -> str:
+def _output_digest(root) -> str:
     h = hashlib.sha256()
     for path in sorted(root.rglob("traj_data.json")):
         traj = json.loads(path.read_text())
@@ -35,7 +35,7 @@ def output_digest(root) -> str:
 def test_output_matches_the_pinned_version(tmp_path):
     root = generate_dataset(tmp_path / "sim", {"train": 2, "valid_unseen": 1}, seed=7, frame_size=64,
                             progress=False)
-    digest = output_digest(root)
+    digest = _output_digest(root)
     version, pinned = GOLDEN
     assert version == SIMULATOR_VERSION, (
         f"SIMULATOR_VERSION is {SIMULATOR_VERSION!r} but GOLDEN pins {version!r}: set GOLDEN to "

@@ -11,23 +11,24 @@ import numpy as np
 import pytest
 
 from moca_jax import alfred_spec
+from moca_jax.config import Config
 from moca_jax.env import (Env, EnvError, SEEN_SCENES, UNSEEN_SCENES, World, generate_scene, is_unseen,
                           room_kind, scene_from_alfred, scene_to_alfred)
 from moca_jax.env import objects as cat
 from moca_jax.env.scene import AgentPose, SceneError, build_scene, footprint, new_object
 from moca_jax.env.world import BAD_MASK
 
-from tests.env.conftest import kitchen_scene, the
+from tests.env.conftest import make_kitchen_scene, the
 
 
 @pytest.fixture
 def env():
     e = Env(120)  # small frames keep the test quick; geometry is resolution independent
-    e.reset_scene(kitchen_scene())
+    e.reset_scene(make_kitchen_scene())
     return e
 
 
-def face(env, cls):
+def _face(env, cls):
     """Teleport to the best pose seeing the object of this class."""
     oid = the(env.world, cls)
     poses = env.interaction_poses(oid)
@@ -36,26 +37,26 @@ def face(env, cls):
     return oid
 
 
-def act(env, action, oid=None):
+def _act(env, action, oid=None):
     return env.step_object(action, oid)[1]
 
 
 def test_navigation_and_camera_limits(env):
     w = env.world
     start = w.agent
-    assert act(env, "RotateLeft_90").success and w.agent.rotation == 90
-    assert act(env, "RotateRight_90").success and w.agent.rotation == 180
+    assert _act(env, "RotateLeft_90").success and w.agent.rotation == 90
+    assert _act(env, "RotateRight_90").success and w.agent.rotation == 180
     for _ in range(2):
-        assert act(env, "LookDown_15").success
+        assert _act(env, "LookDown_15").success
     assert w.agent.horizon == 60
-    info = act(env, "LookDown_15")
+    info = _act(env, "LookDown_15")
     assert not info.success and "horizon" in info.error and w.agent.horizon == 60
     for _ in range(6):
-        assert act(env, "LookUp_15").success
-    assert w.agent.horizon == -30 and not act(env, "LookUp_15").success
+        assert _act(env, "LookUp_15").success
+    assert w.agent.horizon == -30 and not _act(env, "LookUp_15").success
     # walk into the counter: MoveAhead fails once blocked, and the pose does not change
     for _ in range(10):
-        info = act(env, "MoveAhead_25")
+        info = _act(env, "MoveAhead_25")
         if not info.success:
             break
     assert not info.success and "blocked" in info.error
@@ -65,57 +66,57 @@ def test_navigation_and_camera_limits(env):
 def test_pickup_put_preconditions(env):
     w = env.world
     counter = the(w, "CounterTop")
-    apple = face(env, "Apple")
-    info = act(env, "PickupObject", counter)
+    apple = _face(env, "Apple")
+    info = _act(env, "PickupObject", counter)
     assert not info.success and "not pickupable" in info.error
-    info = act(env, "PutObject", counter)
+    info = _act(env, "PutObject", counter)
     assert not info.success and "holds nothing" in info.error
-    assert act(env, "PickupObject", apple).success and w.held == apple and w.objects[apple].parent is None
+    assert _act(env, "PickupObject", apple).success and w.held == apple and w.objects[apple].parent is None
     mug = the(w, "Mug")
-    info = act(env, "PickupObject", mug)
+    info = _act(env, "PickupObject", mug)
     assert not info.success and "already holds" in info.error
-    info = act(env, "PutObject", the(w, "Knife"))
+    info = _act(env, "PutObject", the(w, "Knife"))
     assert not info.success and "not a receptacle" in info.error
-    fridge = face(env, "Fridge")
-    info = act(env, "PutObject", fridge)
+    fridge = _face(env, "Fridge")
+    info = _act(env, "PutObject", fridge)
     assert not info.success and "closed" in info.error
-    assert act(env, "OpenObject", fridge).success
-    assert act(env, "PutObject", fridge).success and w.objects[apple].parent == fridge and w.held is None
+    assert _act(env, "OpenObject", fridge).success
+    assert _act(env, "PutObject", fridge).success and w.objects[apple].parent == fridge and w.held is None
     # a Mug cannot go on a StoveBurner-like receptacle it is not allowed in: Mug in a Mug
-    assert act(env, "PickupObject", apple).success
-    face(env, "Mug")
-    info = act(env, "PutObject", the(w, "Mug"))
+    assert _act(env, "PickupObject", apple).success
+    _face(env, "Mug")
+    info = _act(env, "PutObject", the(w, "Mug"))
     assert not info.success and "cannot be put in" in info.error
 
 
 def test_open_close_toggle_slice_preconditions(env):
     w = env.world
-    apple = face(env, "Apple")
+    apple = _face(env, "Apple")
     for action, target, words in [("OpenObject", apple, "cannot be opened"),
                                   ("CloseObject", apple, "cannot be closed"),
                                   ("ToggleObjectOn", apple, "cannot be toggled"),
                                   ("SliceObject", the(w, "Mug"), "cannot be sliced"),
                                   ("SliceObject", apple, "Knife or ButterKnife")]:
-        info = act(env, action, target)
+        info = _act(env, action, target)
         assert not info.success and words in info.error, (action, info.error)
-    micro = face(env, "Microwave")
-    info = act(env, "CloseObject", micro)
+    micro = _face(env, "Microwave")
+    info = _act(env, "CloseObject", micro)
     assert not info.success and "already closed" in info.error
-    assert act(env, "OpenObject", micro).success
-    info = act(env, "OpenObject", micro)
+    assert _act(env, "OpenObject", micro).success
+    info = _act(env, "OpenObject", micro)
     assert not info.success and "already open" in info.error
-    info = act(env, "ToggleObjectOn", micro)
+    info = _act(env, "ToggleObjectOn", micro)
     assert not info.success and "close" in info.error
-    assert act(env, "CloseObject", micro).success and act(env, "ToggleObjectOn", micro).success
-    info = act(env, "ToggleObjectOn", micro)
+    assert _act(env, "CloseObject", micro).success and _act(env, "ToggleObjectOn", micro).success
+    info = _act(env, "ToggleObjectOn", micro)
     assert not info.success and "already on" in info.error
-    assert act(env, "ToggleObjectOff", micro).success
+    assert _act(env, "ToggleObjectOff", micro).success
     # slicing with a knife in hand: the apple becomes AppleSliced pieces with ALFRED's ids
-    knife = face(env, "Knife")
-    assert act(env, "PickupObject", knife).success
-    apple = face(env, "Apple")
+    knife = _face(env, "Knife")
+    assert _act(env, "PickupObject", knife).success
+    apple = _face(env, "Apple")
     n_before = len(w.objects)
-    assert act(env, "SliceObject", apple).success
+    assert _act(env, "SliceObject", apple).success
     assert apple not in w.objects
     pieces = [k for k in w.objects if k.startswith(apple + "|AppleSliced_")]
     assert len(pieces) == 3 and len(w.objects) == n_before + 2
@@ -123,7 +124,7 @@ def test_open_close_toggle_slice_preconditions(env):
     assert all(w.objects[p].parent == the(w, "CounterTop") for p in pieces)
 
 
-def pan_scene(*, counter: bool):
+def _make_pan_scene(*, counter: bool):
     """A Pan holding a Tomato and an Apple, on a CounterTop or alone on a StoveBurner; the
     agent holds a Knife."""
     base = (new_object("CounterTop", 1.0, 0.0, 0.31, size=(2.0, 0.92, 0.62)) if counter
@@ -138,20 +139,20 @@ def pan_scene(*, counter: bool):
     return w, pan.object_id
 
 
-def assert_capacities_hold(w):
+def _assert_capacities_hold(w):
     for k, o in w.objects.items():
         assert o.cls.room(len(w.contents(k))) >= 0, (k, w.contents(k))
 
 
 def test_slicing_in_a_full_container_puts_the_pieces_it_has_no_room_for_next_to_it():
-    w, pan = pan_scene(counter=True)
+    w, pan = _make_pan_scene(counter=True)
     tomato, counter = the(w, "Tomato"), the(w, "CounterTop")
     assert w.apply("SliceObject", tomato).success
     pieces = [k for k in w.objects if w.sliced_from.get(k) == tomato]
     inside = [k for k in pieces if w.objects[k].parent == pan]
     beside = [k for k in pieces if w.objects[k].parent == counter]
     assert len(pieces) == 3 and len(inside) == 1 and len(beside) == 2  # the Pan holds 2: the Apple and 1 piece
-    assert_capacities_hold(w)
+    _assert_capacities_hold(w)
     px0, pz0, px1, pz1 = footprint(w.objects[pan])
     for k in beside:  # on the counter, clear of the pan, right next to it
         x0, z0, x1, z1 = footprint(w.objects[k])
@@ -166,7 +167,7 @@ def test_slicing_in_a_full_container_puts_the_pieces_it_has_no_room_for_next_to_
 
 
 def test_a_slice_with_nowhere_to_put_its_pieces_fails_and_changes_nothing():
-    w, pan = pan_scene(counter=False)  # a pan on a burner, and nothing else around to take pieces
+    w, pan = _make_pan_scene(counter=False)  # a pan on a burner, and nothing else around to take pieces
     tomato = the(w, "Tomato")
     objects, version = {k: dataclasses.replace(o) for k, o in w.objects.items()}, w.version
     info = w.apply("SliceObject", tomato)
@@ -204,13 +205,13 @@ def test_teleport_refuses_the_poses_reset_refuses(rotation, horizon, key):
 def test_out_of_reach_and_hidden_targets(env):
     w = env.world
     egg = the(w, "Egg")
-    fridge = face(env, "Fridge")
-    info = act(env, "PickupObject", egg)
+    fridge = _face(env, "Fridge")
+    info = _act(env, "PickupObject", egg)
     assert not info.success and "closed receptacle" in info.error
-    assert act(env, "OpenObject", fridge).success
+    assert _act(env, "OpenObject", fridge).success
     w.agent = AgentPose(0.5, 3.5, 90, 30)  # far corner
     w._bump()
-    info = act(env, "CloseObject", fridge)
+    info = _act(env, "CloseObject", fridge)
     assert not info.success and "out of reach" in info.error
 
 
@@ -218,35 +219,35 @@ def test_state_hooks(env):
     w = env.world
     apple, mug = the(w, "Apple"), the(w, "Mug")
     # heated: inside a Microwave when it is toggled on
-    micro = face(env, "Microwave")
-    assert act(env, "OpenObject", micro).success
-    face(env, "Apple")
-    assert act(env, "PickupObject", apple).success
-    face(env, "Microwave")
-    assert act(env, "PutObject", micro).success
+    micro = _face(env, "Microwave")
+    assert _act(env, "OpenObject", micro).success
+    _face(env, "Apple")
+    assert _act(env, "PickupObject", apple).success
+    _face(env, "Microwave")
+    assert _act(env, "PutObject", micro).success
     assert apple not in w.heated
-    assert act(env, "CloseObject", micro).success and act(env, "ToggleObjectOn", micro).success
+    assert _act(env, "CloseObject", micro).success and _act(env, "ToggleObjectOn", micro).success
     assert apple in w.heated
     # cooled: inside a Fridge when it is closed
-    assert act(env, "OpenObject", micro).success and act(env, "PickupObject", apple).success
-    fridge = face(env, "Fridge")
-    assert act(env, "OpenObject", fridge).success and act(env, "PutObject", fridge).success
+    assert _act(env, "OpenObject", micro).success and _act(env, "PickupObject", apple).success
+    fridge = _face(env, "Fridge")
+    assert _act(env, "OpenObject", fridge).success and _act(env, "PutObject", fridge).success
     assert apple not in w.cooled
-    assert act(env, "CloseObject", fridge).success
+    assert _act(env, "CloseObject", fridge).success
     assert apple in w.cooled and the(w, "Egg") in w.cooled
     # cleaned: in the SinkBasin when its Faucet is turned on; dirt comes off
-    face(env, "Mug")
-    assert act(env, "PickupObject", mug).success
-    basin = face(env, "SinkBasin")
-    assert act(env, "PutObject", basin).success and w.objects[mug].is_dirty
-    faucet = face(env, "Faucet")
-    assert act(env, "ToggleObjectOn", faucet).success
+    _face(env, "Mug")
+    assert _act(env, "PickupObject", mug).success
+    basin = _face(env, "SinkBasin")
+    assert _act(env, "PutObject", basin).success and w.objects[mug].is_dirty
+    faucet = _face(env, "Faucet")
+    assert _act(env, "ToggleObjectOn", faucet).success
     assert mug in w.cleaned and not w.objects[mug].is_dirty
 
 
 def test_alfred_state_reset_quirk_is_a_switch():
     for quirk, expected in ((False, True), (True, False)):
-        w = World(kitchen_scene(), alfred_state_reset=quirk)
+        w = World(make_kitchen_scene(), alfred_state_reset=quirk)
         apple = the(w, "Apple")
         w.heated.add(apple)
         micro = the(w, "Microwave")
@@ -255,7 +256,7 @@ def test_alfred_state_reset_quirk_is_a_switch():
 
 
 def test_target_from_mask_is_alfreds_iou_rule():
-    w = World(kitchen_scene())
+    w = World(make_kitchen_scene())
     apple, mug, counter, window = the(w, "Apple"), the(w, "Mug"), the(w, "CounterTop"), the(w, "Window")
     inst = np.zeros((10, 10), np.int32)
     inst[0:4, 0:4] = w.instance_of[apple]  # 16 px
@@ -297,7 +298,7 @@ def test_target_from_mask_is_alfreds_iou_rule():
     (np.zeros((10, 10), "U1"), "an array of dtype <U1, which is not numbers"),
     (np.full((10, 10), None), "an array of dtype object, which is not numbers")])
 def test_malformed_masks_name_what_was_received(mask, received):
-    w = World(kitchen_scene())
+    w = World(make_kitchen_scene())
     oid, err = w.target_from_mask(mask, np.zeros((10, 10), np.int32))
     assert oid is None
     assert err == ("Bad interact mask: expected a (10, 10) array of bool or numbers (non-zero = selected), "
@@ -318,7 +319,7 @@ def test_env_step_bad_input_is_a_failed_step(env):
     obs, info = env.step("PickupObject", np.zeros((120, 120), bool))
     assert not info.success and info.error == BAD_MASK + ": the mask selects no pixel"
     # a mask over an object in view picks it up
-    apple = face(env, "Apple")
+    apple = _face(env, "Apple")
     obs = env.observation()
     obs, info = env.step("PickupObject", obs.mask_of(apple))
     assert info.success and info.object_id == apple and env.world.held == apple
@@ -389,7 +390,6 @@ def test_scene_dict_round_trip_rebuilds_the_exact_initial_state():
 
 
 def test_env_from_config():
-    from moca_jax.config import Config
     cfg = Config()
     cfg.env.frame_size, cfg.env.reach, cfg.env.alfred_state_reset = 48, 1.25, True
     env = Env.from_config(cfg.env)

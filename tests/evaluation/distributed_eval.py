@@ -27,6 +27,7 @@ def main(argv: list[str]) -> int:
     args = p.parse_args(argv[:split])
 
     sys.path.insert(0, str(REPO))
+    # after the path insert (evaluate.py lives at the repository root); this is a subprocess entry point
     import evaluate
     from moca_jax.evaluation import runner, store
 

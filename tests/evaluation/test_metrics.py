@@ -5,15 +5,15 @@ import pytest
 from moca_jax.evaluation.metrics import aggregate, split_metrics, subgoal_metrics
 
 
-def ep(success, s, ts, L, t, task_type="pick_and_place_simple", **kw):
+def _make_ep(success, s, ts, L, t, task_type="pick_and_place_simple", **kw):
     return dict(success=success, goal_conditions_met=s, goal_conditions_total=ts,
                 path_len_weight=L, steps=t, task_type=task_type, **kw)
 
 
 RECORDS = [
-    ep(True, 2, 2, 10, 20),                             # twice the expert's length
-    ep(False, 1, 3, 5, 5),                              # expert length, 1 of 3 conditions
-    ep(False, 0, 1, 5, 0, "look_at_obj_in_light"),      # STOP at t = 0: no division by zero
+    _make_ep(True, 2, 2, 10, 20),                             # twice the expert's length
+    _make_ep(False, 1, 3, 5, 5),                              # expert length, 1 of 3 conditions
+    _make_ep(False, 0, 1, 5, 0, "look_at_obj_in_light"),      # STOP at t = 0: no division by zero
 ]
 
 
@@ -31,7 +31,7 @@ def test_hand_computed_sr_gc_plw():
 
 
 def test_path_weight_is_capped_at_one():
-    m = aggregate([ep(True, 1, 1, 10, 4)])  # shorter than the expert: weight 1, not 2.5
+    m = aggregate([_make_ep(True, 1, 1, 10, 4)])  # shorter than the expert: weight 1, not 2.5
     assert m["plw_success_rate"] == pytest.approx(1.0)
     assert m["plw_goal_condition_rate"] == pytest.approx(1.0)
 
@@ -48,7 +48,7 @@ def test_per_task_type_and_empty_types():
 
 
 def test_errors_are_counted_as_failures():
-    m = aggregate(RECORDS + [ep(False, 0, 2, 10, 3, error="RuntimeError: boom")])
+    m = aggregate(RECORDS + [_make_ep(False, 0, 2, 10, 3, error="RuntimeError: boom")])
     assert m["episodes"] == 4 and m["errors"] == 1
     assert m["success_rate"] == pytest.approx(1 / 4)
     assert m["goal_condition_rate"] == pytest.approx(3 / 8)

@@ -1,13 +1,19 @@
 """The model agent through the whole runner: a run folder (config, vocab, orbax checkpoint,
 encoder weights) with random weights, evaluated on the fake env with oracle masks."""
 
+import json
+import shutil
+
 import jax
 import pytest
 
 from moca_jax.config import read_config_json, save_config
-from moca_jax.evaluation.runner import evaluate, load_records
+from moca_jax.evaluation.runner import EvalError, evaluate, load_records
+from moca_jax.perception.convert import save_variables
+from moca_jax.perception.encoder import random_encoder
+from moca_jax.training.checkpoints import RunCheckpoints
 
-from tests.agent.tiny_model import FEAT, tiny_model
+from tests.agent.tiny_model import FEAT, make_tiny_model
 from tests.evaluation.fakes import make_traj, write_dataset
 PLAN = [("MoveAhead_25", 0), ("PickupObject", 1), ("RotateLeft_90", 2), ("PutObject", 3)]
 HIGH = ["GotoLocation", "PickupObject", "GotoLocation", "PutObject"]
@@ -16,10 +22,6 @@ HIGH = ["GotoLocation", "PickupObject", "GotoLocation", "PutObject"]
 @pytest.fixture(scope="module")
 def run_and_data(tmp_path_factory):
     """A run folder as train.py writes it, with the shared tiny random model."""
-    from moca_jax.perception.convert import save_variables
-    from moca_jax.perception.encoder import random_encoder
-    from moca_jax.training.checkpoints import RunCheckpoints
-
     tmp = tmp_path_factory.mktemp("model_eval")
     trajs = [make_traj(f"s{i}", PLAN, high=HIGH) for i in range(3)]
     for i, t in enumerate(trajs):  # different language lengths per episode
@@ -27,7 +29,7 @@ def run_and_data(tmp_path_factory):
                                           "high_descs": ["walk"] * 4}] * 2
     data = write_dataset(tmp / "data", {"valid_seen": trajs})
 
-    tiny_cfg, vocab, params = tiny_model()
+    tiny_cfg, vocab, params = make_tiny_model()
     enc = random_encoder(32, width=8, batch_size=1)
     assert enc.feature_shape == FEAT
     weights = save_variables(tmp / "encoder.npz", jax.device_get(enc.variables), {"width": 8})
@@ -63,11 +65,6 @@ def test_model_agent_through_the_runner(run_and_data, tmp_path):
 
 def test_a_run_whose_encoder_is_gone_is_one_error_before_any_episode(run_and_data, tmp_path):
     """Evaluation loads the encoder the run names (encoder.json), or stops: it never trains one."""
-    import json
-    import shutil
-
-    from moca_jax.evaluation.runner import EvalError
-
     run, data = run_and_data
     moved = tmp_path / "run"
     shutil.copytree(run, moved)

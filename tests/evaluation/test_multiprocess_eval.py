@@ -19,7 +19,7 @@ SETTINGS = ["env.frame_size=16", "eval.max_steps=12"]
 WAIT_S = 120  # a bound on every wait, far above what it takes (about 10 s)
 
 
-def _data(tmp_path):
+def _write_data(tmp_path):
     # 6 + 4 trajectories, 2 annotations each: 12 + 8 episodes, groups of 2 -> 6 + 4 groups
     return write_dataset(tmp_path / "data", {
         "valid_seen": [make_traj(f"s{i}", PLAN, high=HIGH) for i in range(5)]
@@ -37,7 +37,7 @@ def _evaluate_py(data, out, *extra: str) -> list[str]:
 
 @needs_gloo
 def test_two_processes_split_the_episodes_and_resume(tmp_path):
-    data = _data(tmp_path)
+    data = _write_data(tmp_path)
     cfg = Config()
     cfg.env.frame_size, cfg.eval.max_steps = 16, 12
     single = evaluate(cfg, agent="random", data_root=data, splits=SPLITS, out_dir=tmp_path / "one", progress=False,

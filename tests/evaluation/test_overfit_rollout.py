@@ -19,7 +19,21 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from moca_jax import pipeline
+from moca_jax.agent.agents import Episode, ModelAgent, OCLExpertAgent
+from moca_jax.agent.policy import ModelPolicy, encoder_for
+from moca_jax.alfred_spec import ACTION_VOCAB
 from moca_jax.config import load_config
+from moca_jax.data.preprocess import pp_path
+from moca_jax.data.vocab import WordVocab
+from moca_jax.env import Env
+from moca_jax.evaluation.rollout import run_group
+from moca_jax.evaluation.runner import list_episodes, load_traj
+from moca_jax.models import build_model
+from moca_jax.perception.convert import save_variables
+from moca_jax.perception.encoder import random_encoder
+from moca_jax.perception.masks import OracleMasks
+from moca_jax.training import step as step_lib
 
 from tests.conftest import CONFIGS
 
@@ -44,12 +58,6 @@ def _init_params(model, batch, seed):
 
 @pytest.fixture(scope="module")
 def overfit(tmp_path_factory):
-    from moca_jax import pipeline
-    from moca_jax.models import build_model
-    from moca_jax.perception.convert import save_variables
-    from moca_jax.perception.encoder import random_encoder
-    from moca_jax.training import step as step_lib
-
     tmp = tmp_path_factory.mktemp("overfit")
     # A random frozen encoder (its features tell the frames apart; pretraining costs ~30 s)
     enc = random_encoder(64, width=8)
@@ -85,16 +93,6 @@ def overfit(tmp_path_factory):
 
 
 def test_overfit_model_completes_its_training_tasks(overfit):
-    from moca_jax.agent.agents import Episode, ModelAgent, OCLExpertAgent
-    from moca_jax.agent.policy import ModelPolicy, encoder_for
-    from moca_jax.alfred_spec import ACTION_VOCAB
-    from moca_jax.data.preprocess import pp_path
-    from moca_jax.data.vocab import WordVocab
-    from moca_jax.env import Env
-    from moca_jax.evaluation.rollout import run_group
-    from moca_jax.evaluation.runner import list_episodes, load_traj
-    from moca_jax.perception.masks import OracleMasks
-
     cfg, prep, samples, batch, params, out = overfit
     root = prep.root
     # the samples' episodes, in the same order (a sample's pp record is <traj>/pp/ann_<r>.json)

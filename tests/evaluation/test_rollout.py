@@ -19,13 +19,13 @@ PLAN = [("MoveAhead_25", 0), ("RotateLeft_90", 0), ("PickupObject", 1), ("MoveAh
 HIGH = ["GotoLocation", "PickupObject", "GotoLocation", "PutObject"]
 
 
-def episodes(n=3, **kw):
+def _make_episodes(n=3, **kw):
     return [Episode(make_traj(f"t{i}", PLAN, high=HIGH, **kw), repeat_idx=0, task=f"task{i}")
             for i in range(n)]
 
 
 def test_expert_scores_100_percent_in_lockstep():
-    eps = episodes(3)
+    eps = _make_episodes(3)
     recs = run_group([FakeEnv() for _ in range(3)], ExpertAgent(), eps, split="s", max_steps=50, max_fails=10)
     m = aggregate(recs)
     assert m["success_rate"] == m["goal_condition_rate"] == 1.0
@@ -35,7 +35,7 @@ def test_expert_scores_100_percent_in_lockstep():
 
 
 def test_raising_episode_is_a_recorded_failure_and_the_group_goes_on():
-    eps = episodes(2)
+    eps = _make_episodes(2)
     eps[1] = Episode(make_traj("boom", PLAN, high=HIGH, raise_at_step=3), 0, "task_boom")
     recs = run_group([FakeEnv(), FakeEnv()], ExpertAgent(), eps, split="s", max_steps=50, max_fails=10)
     assert recs[0]["success"] and not recs[0]["error"]
@@ -47,7 +47,7 @@ def test_raising_episode_is_a_recorded_failure_and_the_group_goes_on():
 
 
 def test_random_agent_is_seeded_and_ends_by_limits():
-    eps = episodes(2)
+    eps = _make_episodes(2)
     a = run_group([FakeEnv(), FakeEnv()], RandomAgent(seed=1), eps, split="s", max_steps=30, max_fails=4)
     b = run_group([FakeEnv(), FakeEnv()], RandomAgent(seed=1), eps, split="s", max_steps=30, max_fails=4)
     assert a == b
@@ -90,11 +90,11 @@ class Det:
     score: float
 
 
-def oracle(obs):
+def _oracle(obs):
     return [Det(CLASS_TO_ID[c], np.asarray(obs.instances) == i, 1.0) for i, (_, c) in obs.objects.items()]
 
 
-def run_model(scripts, cfg=None, mask_generator=oracle, max_steps=20, max_fails=10, plan=PLAN):
+def _run_model(scripts, cfg=None, mask_generator=_oracle, max_steps=20, max_fails=10, plan=PLAN):
     eps = [Episode(make_traj(t, plan, high=HIGH), 0, t) for t in scripts]
     policy = ScriptedPolicy(scripts)
     agent = ModelAgent(policy, mask_generator, cfg or EvalConfig())
@@ -104,15 +104,15 @@ def run_model(scripts, cfg=None, mask_generator=oracle, max_steps=20, max_fails=
 
 def test_model_agent_stop_pad_and_step_counting():
     good = [a for a, _ in PLAN] + ["<<stop>>"]
-    recs, _ = run_model({"good": good, "pad": ["MoveAhead_25", "<<pad>>", "<<stop>>"]})
+    recs, _ = _run_model({"good": good, "pad": ["MoveAhead_25", "<<pad>>", "<<stop>>"]})
     assert recs["good"]["success"] and recs["good"]["steps"] == len(PLAN)  # STOP is not a step
     assert recs["pad"]["steps"] == 2 and recs["pad"]["fails"] == 1  # a predicted <<pad>> fails
     assert not recs["pad"]["success"]
 
 
 def test_model_agent_no_instance_is_a_failed_interaction_and_max_fails_ends():
-    recs, _ = run_model({"x": ["MoveAhead_25", "RotateLeft_90"] + ["PickupObject"] * 30},
-                        mask_generator=lambda obs: [], max_fails=10, max_steps=100)
+    recs, _ = _run_model({"x": ["MoveAhead_25", "RotateLeft_90"] + ["PickupObject"] * 30},
+                         mask_generator=lambda obs: [], max_fails=10, max_steps=100)
     r = recs["x"]
     assert r["no_instance"] == 10 and r["fails"] == 10 and r["end_reason"] == "max_fails"
     # MOCA's eval_task.py breaks on the 10th failure before `t += 1`: 2 moves + 9 failures
@@ -130,7 +130,7 @@ def test_the_failure_that_reaches_max_fails_is_no_step():
             self.k += 1
             return Decision("MoveAhead_25" if self.k == 1 else "LookUp_15")
 
-    eps = episodes(1)
+    eps = _make_episodes(1)
     r = run_group([FakeEnv()], Scripted(), eps, split="s", max_steps=50, max_fails=4)[0]
     assert (r["end_reason"], r["fails"], r["steps"], len(r["actions"])) == ("max_fails", 4, 4, 5)
     sub = run_group([FakeEnv()], Scripted(), eps, split="s", max_steps=50, max_fails=4,
@@ -141,16 +141,16 @@ def test_the_failure_that_reaches_max_fails_is_no_step():
 def test_oe_code_swaps_and_feedback_choice():
     # after the plan's 2nd step the fake env refuses MoveAhead: identical frames -> evasion
     script = ["MoveAhead_25", "RotateLeft_90", "MoveAhead_25", "MoveAhead_25", "<<stop>>"]
-    recs, pol = run_model({"e": script}, EvalConfig(oe="code", oe_feed="predicted"))
+    recs, pol = _run_model({"e": script}, EvalConfig(oe="code", oe_feed="predicted"))
     assert [a[0] for a in recs["e"]["actions"]] == ["MoveAhead_25", "RotateLeft_90", "MoveAhead_25",
                                                    "RotateRight_90"]
     assert recs["e"]["evasions"] == 1
     mv = ACTION_TO_ID["MoveAhead_25"]
     assert pol.fed["e"][4] == mv  # MOCA's code feeds its own argmax
-    recs, pol = run_model({"e": script}, EvalConfig(oe="code", oe_feed="executed"))
+    recs, pol = _run_model({"e": script}, EvalConfig(oe="code", oe_feed="executed"))
     assert pol.fed["e"][4] == ACTION_TO_ID["RotateRight_90"]
     assert pol.fed["e"][0] == -1  # the first step gets the `go` vector
-    recs, pol = run_model({"e": script}, EvalConfig(oe="off"))
+    recs, pol = _run_model({"e": script}, EvalConfig(oe="off"))
     assert recs["e"]["evasions"] == 0 and recs["e"]["actions"][3][0] == "MoveAhead_25"
 
 
@@ -158,14 +158,14 @@ def test_lockstep_equals_one_at_a_time():
     scripts = {"a": [a for a, _ in PLAN] + ["<<stop>>"],
                "b": ["MoveAhead_25", "PickupObject", "MoveAhead_25", "MoveAhead_25", "<<stop>>"],
                "c": ["LookDown_15"] * 7}
-    together, _ = run_model(scripts)
+    together, _ = _run_model(scripts)
     for t, s in scripts.items():
-        alone, _ = run_model({t: s})
+        alone, _ = _run_model({t: s})
         assert alone[t] == together[t]
 
 
 def test_subgoal_evaluation_with_the_expert():
-    ep = episodes(1)[0]
+    ep = _make_episodes(1)[0]
     idxs = subgoal_items(ep.traj)
     assert idxs == [0, 1, 2, 3]
     recs = run_group([FakeEnv() for _ in idxs], ExpertAgent(), [ep] * len(idxs), split="s",
@@ -181,7 +181,7 @@ def test_subgoal_model_is_teacher_forced_through_the_prefix():
     ep = Episode(make_traj("p", PLAN, high=HIGH), 0, "p")
     # the policy is stepped on the two prefix frames too: script[2] is its first own decision
     policy = ScriptedPolicy({"p": ["LookDown_15"] * 2 + ["PickupObject", "<<stop>>"]})
-    agent = ModelAgent(policy, oracle, EvalConfig(), oe_feed="executed")
+    agent = ModelAgent(policy, _oracle, EvalConfig(), oe_feed="executed")
     recs = run_group([FakeEnv()], agent, [ep], split="s", max_steps=10, max_fails=10, subgoal_idxs=[1])
     assert recs[0]["success"] and recs[0]["path_len"] == 1
     # the model saw go, then the expert's two actions, then decided Pickup itself

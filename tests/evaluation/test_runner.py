@@ -5,6 +5,8 @@ import json
 import pytest
 
 from moca_jax.config import Config
+from moca_jax.evaluation.export import export_actions
+from moca_jax.evaluation.report import format_report
 from moca_jax.evaluation.runner import EvalError, evaluate, load_records
 from moca_jax.evaluation.store import ResultsLog, ResultsLogError
 
@@ -24,7 +26,7 @@ def data(tmp_path):
     return write_dataset(tmp_path / "data", trajs)
 
 
-def cfg(**eval_kw):
+def _make_cfg(**eval_kw):
     c = Config()
     c.env.frame_size = 16
     c.eval.max_steps = 12
@@ -36,13 +38,13 @@ def cfg(**eval_kw):
 SPLITS = ["valid_seen", "valid_unseen"]
 
 
-def run(data, out, agent="random", **kw):
-    return evaluate(cfg(), agent=agent, data_root=data, splits=SPLITS, out_dir=out, progress=False,
+def _run(data, out, agent="random", **kw):
+    return evaluate(_make_cfg(), agent=agent, data_root=data, splits=SPLITS, out_dir=out, progress=False,
                     env_factory=FAKE, **kw)
 
 
 def test_expert_baseline_counts_the_raising_episode(data, tmp_path):
-    res = run(data, tmp_path / "out", agent="expert", batch_episodes=3)
+    res = _run(data, tmp_path / "out", agent="expert", batch_episodes=3)
     seen = res["valid_seen"]["all"]
     assert seen["episodes"] == 8 and seen["errors"] == 2  # 4 trajectories x 2 annotations
     assert seen["success_rate"] == pytest.approx(6 / 8)
@@ -57,15 +59,15 @@ def test_expert_baseline_counts_the_raising_episode(data, tmp_path):
 
 
 def test_killed_and_resumed_equals_uninterrupted(data, tmp_path):
-    full = run(data, tmp_path / "full", batch_episodes=2, subgoals=True)
+    full = _run(data, tmp_path / "full", batch_episodes=2, subgoals=True)
     # a kill after two groups, then a kill mid-line: the file holds k lines and half of one more
     out = tmp_path / "killed"
-    run(data, out, batch_episodes=2, subgoals=True, _stop_after_groups=2)
+    _run(data, out, batch_episodes=2, subgoals=True, _stop_after_groups=2)
     path = out / "valid_seen.jsonl"
     lines = path.read_text().splitlines(keepends=True)
     assert len(lines) == 4
     path.write_text("".join(lines[:3]) + lines[3][: len(lines[3]) // 2])
-    resumed = run(data, out, batch_episodes=2, subgoals=True)
+    resumed = _run(data, out, batch_episodes=2, subgoals=True)
     assert resumed == full
     for split in SPLITS:
         a, b = load_records(tmp_path / "full", split), load_records(out, split)
@@ -73,21 +75,21 @@ def test_killed_and_resumed_equals_uninterrupted(data, tmp_path):
         assert len(b) == len((out / f"{split}.jsonl").read_text().splitlines())
         assert load_records(tmp_path / "full", split, subgoals=True) == load_records(out, split, subgoals=True)
     # a finished evaluation run again does nothing and gives the same numbers
-    assert run(data, out, batch_episodes=2, subgoals=True) == full
+    assert _run(data, out, batch_episodes=2, subgoals=True) == full
 
 
 def test_parallel_workers_equal_serial(data, tmp_path):
-    serial = run(data, tmp_path / "a", batch_episodes=2)
-    parallel = run(data, tmp_path / "b", batch_episodes=2, workers=2)
+    serial = _run(data, tmp_path / "a", batch_episodes=2)
+    parallel = _run(data, tmp_path / "b", batch_episodes=2, workers=2)
     assert parallel == serial
     assert load_records(tmp_path / "a", "valid_seen") == load_records(tmp_path / "b", "valid_seen")
 
 
 def test_resume_with_other_settings_is_an_error(data, tmp_path):
-    run(data, tmp_path / "o", agent="expert")
+    _run(data, tmp_path / "o", agent="expert")
     with pytest.raises(EvalError, match="agent"):
-        run(data, tmp_path / "o", agent="random")
-    res = run(data, tmp_path / "o", agent="random", fresh=True)
+        _run(data, tmp_path / "o", agent="random")
+    res = _run(data, tmp_path / "o", agent="random", fresh=True)
     assert res["valid_seen"]["all"]["episodes"] == 8
 
 
@@ -103,17 +105,15 @@ def test_corrupt_line_in_the_middle_is_a_clear_error(tmp_path):
 
 def test_bad_requests(data, tmp_path):
     with pytest.raises(EvalError, match="run folder"):
-        evaluate(cfg(), agent="model", run_dir=tmp_path / "nope", data_root=data, splits=SPLITS)
+        evaluate(_make_cfg(), agent="model", run_dir=tmp_path / "nope", data_root=data, splits=SPLITS)
     with pytest.raises(EvalError, match="valid_unknown"):
-        evaluate(cfg(), agent="expert", data_root=data, splits=["valid_unknown"],
+        evaluate(_make_cfg(), agent="expert", data_root=data, splits=["valid_unknown"],
                  out_dir=tmp_path / "o", env_factory=FAKE, progress=False)
 
 
 def test_videos_and_leaderboard_export(data, tmp_path):
-    from moca_jax.evaluation.export import export_actions
-
     out = tmp_path / "v"
-    run(data, out, agent="expert", video=2, batch_episodes=3)
+    _run(data, out, agent="expert", video=2, batch_episodes=3)
     videos = sorted((out / "videos").iterdir())
     assert len(videos) == 2 and all(v.stat().st_size > 0 for v in videos)
     dump = export_actions({"tests_seen": load_records(out, "valid_seen")}, tmp_path / "actions.json")
@@ -130,13 +130,10 @@ def test_videos_and_leaderboard_export(data, tmp_path):
 
 
 def test_test_split_runs_unscored_for_the_leaderboard(tmp_path):
-    from moca_jax.evaluation.export import export_actions
-    from moca_jax.evaluation.report import format_report
-
     t = make_traj("t0", PLAN, high=HIGH)
     test_traj = {k: t[k] for k in ("task_id", "scene", "turk_annotations", "images")}  # ALFRED's test format
     data = write_dataset(tmp_path / "d", {"tests_seen": [test_traj]})
-    res = evaluate(cfg(), agent="random", data_root=data, splits=["tests_seen"], out_dir=tmp_path / "o",
+    res = evaluate(_make_cfg(), agent="random", data_root=data, splits=["tests_seen"], out_dir=tmp_path / "o",
                    progress=False, env_factory=FAKE, subgoals=True)
     m = res["tests_seen"]["all"]
     assert m["episodes"] == 2 and m["errors"] == 0 and m["scored"] is False

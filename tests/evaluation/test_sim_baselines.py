@@ -6,21 +6,20 @@ from pathlib import Path
 import pytest
 
 from moca_jax.config import Config
-from moca_jax.evaluation.runner import evaluate, load_records
+from moca_jax.env.generate import generate_dataset
+from moca_jax.evaluation.runner import EvalError, evaluate, load_records
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
 def sim_root(tmp_path_factory):
-    from moca_jax.env.generate import generate_dataset
-
     root = tmp_path_factory.mktemp("sim")
     generate_dataset(root, {"valid_seen": 3, "valid_unseen": 2}, seed=0, frame_size=64, progress=False)
     return root
 
 
-def cfg(max_steps=400):
+def _make_cfg(max_steps=400):
     c = Config()
     c.env.frame_size = 64
     c.eval.max_steps = max_steps
@@ -28,7 +27,7 @@ def cfg(max_steps=400):
 
 
 def test_expert_scores_100_percent(sim_root, tmp_path):
-    res = evaluate(cfg(), agent="expert", data_root=sim_root, splits=["valid_seen", "valid_unseen"],
+    res = evaluate(_make_cfg(), agent="expert", data_root=sim_root, splits=["valid_seen", "valid_unseen"],
                    out_dir=tmp_path / "e", progress=False, batch_episodes=2)
     for split in ("valid_seen", "valid_unseen"):
         m = res[split]["all"]
@@ -41,7 +40,7 @@ def test_expert_scores_100_percent(sim_root, tmp_path):
 
 
 def test_random_agent_runs(sim_root, tmp_path):
-    res = evaluate(cfg(40), agent="random", data_root=sim_root, splits=["valid_seen"],
+    res = evaluate(_make_cfg(40), agent="random", data_root=sim_root, splits=["valid_seen"],
                    out_dir=tmp_path / "r", progress=False)
     m = res["valid_seen"]["all"]
     assert m["errors"] == 0 and 0.0 <= m["goal_condition_rate"] <= 1.0
@@ -52,7 +51,7 @@ def test_random_agent_runs(sim_root, tmp_path):
 
 def test_cli_expert_subgoals_and_export(sim_root, tmp_path, capsys, monkeypatch):
     monkeypatch.syspath_prepend(str(REPO))
-    import evaluate as cli
+    import evaluate as cli  # after the syspath_prepend: evaluate.py lives at the repository root
 
     out = tmp_path / "cli"
     rc = cli.main(["--agent", "expert", "--data", str(sim_root), "--split", "valid_unseen", "--subgoals",
@@ -71,8 +70,6 @@ def test_cli_expert_subgoals_and_export(sim_root, tmp_path, capsys, monkeypatch)
 
 def test_alfred_scenes_are_one_clear_error(alfred_valid_root, tmp_path):
     """ALFRED's own trajectories need AI2-THOR: one error naming the file, not 820 failures."""
-    from moca_jax.evaluation.runner import EvalError
-
     with pytest.raises(EvalError, match=r"valid_seen/.*cannot set up"):
-        evaluate(cfg(), agent="expert", data_root=alfred_valid_root, splits=["valid_seen"],
+        evaluate(_make_cfg(), agent="expert", data_root=alfred_valid_root, splits=["valid_seen"],
                  out_dir=tmp_path / "a", progress=False)

@@ -9,8 +9,10 @@ import pytest
 
 from moca_jax.config import load_config
 from moca_jax.models import build_model
-from moca_jax.models.dynamic_filters import per_sample_conv, pointwise_filters
+from moca_jax.models.dynamic_filters import DynamicFilters, per_sample_conv, pointwise_filters
+from moca_jax.models.encoders import LanguageEncoder
 from moca_jax.models.fake_batch import random_batch
+from moca_jax.models.layers import dropout_multipliers
 from moca_jax.training.losses import compute_losses
 from moca_jax.training.step import init_params
 from tests.conftest import CONFIGS
@@ -20,18 +22,18 @@ VOCAB, HW, C = 40, 3, 8
 B, T, LG, LI = 3, 7, 4, 6
 
 
-def tiny_cfg(*overrides):
+def _make_cfg(*overrides):
     return load_config(CONFIGS / "tiny.py", list(overrides))
 
 
-def make_batch(seed=0, **kw):
+def _make_batch(seed=0, **kw):
     args = dict(B=B, T=T, Lg=LG, Li=LI, vocab_size=VOCAB, hw=HW, C=C, lengths=[T, T - 2, 3],
                 goal_len=[LG, 2, 3], instr_len=[LI, 3, 5])
     args.update(kw)
     return random_batch(seed, **args)
 
 
-def pad_time(batch, extra):
+def _pad_time(batch, extra):
     """The same batch with `extra` more padded steps."""
     out = dict(batch)
     for k in ("frames", "actions", "interact", "classes", "subgoal", "progress"):
@@ -40,7 +42,7 @@ def pad_time(batch, extra):
     return out
 
 
-def pad_language(batch, extra):
+def _pad_language(batch, extra):
     out = dict(batch)
     for k in ("goal", "instr", "goal_instr"):
         out[k] = np.pad(batch[k], ((0, 0), (0, extra)))
@@ -51,7 +53,7 @@ class Setup:
     def __init__(self, cfg):
         self.cfg = cfg
         self.model = build_model(cfg.model, VOCAB, train=False)
-        self.params = tjit(lambda b: init_params(self.model, b, seed=0))(make_batch())
+        self.params = tjit(lambda b: init_params(self.model, b, seed=0))(_make_batch())
         self.apply = tjit(lambda p, b: self.model.apply({"params": p}, b))
         self.encode = tjit(lambda p, b: self.model.apply({"params": p}, b,
                                                             method=self.model.encode))
@@ -61,28 +63,28 @@ class Setup:
 
 @pytest.fixture(scope="module")
 def faithful():
-    return Setup(tiny_cfg())
+    return Setup(_make_cfg())
 
 
 @pytest.fixture(scope="module")
 def masked():
-    return Setup(tiny_cfg("model.mask_padding=true"))
+    return Setup(_make_cfg("model.mask_padding=true"))
 
 
-def real(out, batch):
+def _real(out, batch):
     """Outputs at real steps only, as a list per sample."""
     return [{k: np.asarray(v[b, : batch["length"][b]]) for k, v in out.items()}
             for b in range(len(batch["length"]))]
 
 
-def assert_real_equal(out1, b1, out2, b2, atol=1e-5):
-    for r1, r2 in zip(real(out1, b1), real(out2, b2)):
+def _assert_real_equal(out1, b1, out2, b2, atol=1e-5):
+    for r1, r2 in zip(_real(out1, b1), _real(out2, b2)):
         for k in r1:
             np.testing.assert_allclose(r1[k], r2[k], atol=atol, rtol=1e-5, err_msg=k)
 
 
 def test_shapes_jitted_and_eager(faithful):
-    batch = make_batch()
+    batch = _make_batch()
     jitted = faithful.apply(faithful.params, batch)
     eager = faithful.model.apply({"params": faithful.params}, batch)
     c = faithful.cfg.model
@@ -98,11 +100,11 @@ def test_buckets_change_neither_outputs_nor_loss(faithful, masked):
     """A batch padded past its longest rows (what `data.time_buckets` / `lang_buckets` do)
     gives the unpadded batch's outputs at real steps and its loss, faithful or masked: MOCA's
     softmaxes and loss denominator end at the batch's longest real sequence."""
-    batch = make_batch()
-    bucketed = pad_language(pad_time(batch, 4), 5)
+    batch = _make_batch()
+    bucketed = _pad_language(_pad_time(batch, 4), 5)
     for setup in (faithful, masked):
         o1, o2 = setup.apply(setup.params, batch), setup.apply(setup.params, bucketed)
-        assert_real_equal(o1, batch, o2, bucketed)
+        _assert_real_equal(o1, batch, o2, bucketed)
         l1, l2 = compute_losses(o1, batch, setup.cfg)[1], compute_losses(o2, bucketed, setup.cfg)[1]
         for k in l1:
             np.testing.assert_allclose(l2[k], l1[k], rtol=1e-5, err_msg=k)
@@ -111,7 +113,7 @@ def test_buckets_change_neither_outputs_nor_loss(faithful, masked):
 def test_faithful_softmaxes_cover_shorter_rows_pads(faithful, masked):
     """Row 0 is the longest in every language input: no pad, so MOCA's softmaxes and masked
     ones agree there; the shorter rows' pads get weight in MOCA's."""
-    batch = make_batch()
+    batch = _make_batch()
     f, m = faithful.apply(faithful.params, batch), masked.apply(faithful.params, batch)
     np.testing.assert_allclose(f["action_logits"][0], m["action_logits"][0], atol=1e-5, rtol=1e-5)
     assert not np.allclose(f["action_logits"][1:], m["action_logits"][1:], atol=1e-6)
@@ -120,8 +122,6 @@ def test_faithful_softmaxes_cover_shorter_rows_pads(faithful, masked):
 def test_bilstm_packed_semantics():
     """Encoder outputs at real tokens do not depend on the padding; they are 0 at pads; the
     backward direction starts at each sequence's own last token."""
-    from moca_jax.models.encoders import LanguageEncoder
-
     enc = LanguageEncoder(dhid=6)
     rng = np.random.default_rng(0)
     emb = jnp.asarray(rng.standard_normal((2, 5, 4)), jnp.float32)
@@ -141,7 +141,7 @@ def test_bilstm_packed_semantics():
 def test_padded_steps_get_zero_gradient(faithful):
     cfg = faithful.cfg
     model = faithful.model.clone(train=True)
-    batch = make_batch()
+    batch = _make_batch()
 
     def loss(frames):
         out = model.apply({"params": faithful.params}, {**batch, "frames": frames},
@@ -155,7 +155,7 @@ def test_padded_steps_get_zero_gradient(faithful):
 
 
 def test_future_frames_do_not_change_past_outputs(faithful):
-    batch = make_batch()
+    batch = _make_batch()
     k = 3
     changed = dict(batch)
     changed["frames"] = batch["frames"].copy()
@@ -168,7 +168,7 @@ def test_future_frames_do_not_change_past_outputs(faithful):
 
 def test_step_by_step_decoding_equals_scan(faithful):
     params = faithful.params
-    batch = make_batch()
+    batch = _make_batch()
     scanned = faithful.apply(params, batch)
     enc = faithful.encode(params, batch)
     carry, prev = enc["carry"], jnp.full((B,), -1, jnp.int32)
@@ -197,8 +197,6 @@ def test_vmapped_conv_equals_matmul_form():
 
 def test_position_major_flattening():
     """MOCA's flat index is position * n_df + filter."""
-    from moca_jax.models.dynamic_filters import DynamicFilters
-
     mod = DynamicFilters(n_df=3, kernel=1)
     frames = jnp.asarray(np.random.default_rng(1).random((2, 3, 3, 8)), jnp.float32)
     lang = jnp.ones((2, 10))
@@ -217,7 +215,7 @@ def test_go_vector_and_prev_action_embedding(faithful):
     go = np.asarray(faithful.params["decoder"]["go"])
     assert go.shape == (faithful.cfg.model.demb,) and np.all(np.abs(go) <= 0.1)
     params = faithful.params
-    batch = make_batch()
+    batch = _make_batch()
     enc = faithful.encode(params, batch)
     frame = jnp.asarray(batch["frames"][:, 0])
     _, a = faithful.decode_step(params, enc, enc["carry"], frame, jnp.full((B,), -1, jnp.int32))
@@ -226,8 +224,6 @@ def test_go_vector_and_prev_action_embedding(faithful):
 
 
 def test_dropout_multipliers_match_dropout_statistics():
-    from moca_jax.models.layers import dropout_multipliers
-
     m = np.asarray(dropout_multipliers(jax.random.key(3), 0.3, (400, 500)))
     np.testing.assert_allclose(np.unique(m), [0.0, 1 / 0.7], rtol=1e-6)
     assert abs((m > 0).mean() - 0.7) < 0.005  # 200k draws: 5 sigma ~ 0.005

@@ -10,6 +10,7 @@ from moca_jax.config import load_config
 from moca_jax.models import build_model, count_params, torch_equivalent_count
 from moca_jax.models.fake_batch import random_batch
 from moca_jax.models.moca import language_projected, upgrade_params
+from moca_jax.training.losses import compute_losses, step_masks, weighted_mask_bce
 from moca_jax.training.step import init_params, loss_and_grads
 from tests.conftest import CONFIGS
 from tests.models.util import tjit
@@ -107,8 +108,6 @@ def test_ablation_builds_and_trains(name):
 def test_mask_loss_on_packed_interaction_steps_equals_every_step():
     """ocl=false decodes masks only at `mask_steps`; the loss is the one over every step's
     mask weighted by the interaction steps (ALFRED's formulation)."""
-    from moca_jax.training.losses import compute_losses, step_masks, weighted_mask_bce
-
     cfg = load_config(CONFIGS / "tiny.py", ["model.ocl=false"])
     model = build_model(cfg.model, 30, train=False)
     T = 12

@@ -13,7 +13,7 @@ from moca_jax.config import Config
 from moca_jax.perception.frames import synthetic_frame
 
 
-def make_traj(task_id: str, n_actions: int) -> dict:
+def _make_traj(task_id: str, n_actions: int) -> dict:
     """A minimal valid trajectory: `n_actions` navigation steps and an End subgoal."""
     low = [{"high_idx": 0, "discrete_action": {"action": "MoveAhead_25", "args": {}},
             "api_action": {"action": "MoveAhead"}} for _ in range(n_actions)]
@@ -39,7 +39,7 @@ def make_root(root: Path, counts: dict[str, int], seed: int = 0) -> Path:
             task = f"pick_and_place_simple-Apple-None-Fridge-1/trial_{split}_{i:03d}"
             d = root / split / task
             d.mkdir(parents=True)
-            (d / "traj_data.json").write_text(json.dumps(make_traj(f"{split}_{i}", int(rng.integers(3, 7)))))
+            (d / "traj_data.json").write_text(json.dumps(_make_traj(f"{split}_{i}", int(rng.integers(3, 7)))))
             splits[split].append({"repeat_idx": 0, "task": task})
     (root / "splits.json").write_text(json.dumps(splits))
     return root

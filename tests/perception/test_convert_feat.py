@@ -14,12 +14,12 @@ import pytest
 from moca_jax.data.features import (FeatureError, FeatureStore, check_feature_files, convert_feat_conv,
                                     convert_root, feat_conv_rows, feat_conv_sources, read_header)
 from moca_jax.perception.__main__ import main as perception_main
-from tests.data.synth import images_for
+from tests.data.synth import make_images
 
 C, H = 8, 2  # channels and grid side of the synthetic tensors (ALFRED: 512, 7)
 
 
-def counts_31_actions() -> list[int]:
+def _make_counts_31_actions() -> list[int]:
     """31 low actions with 151 images, as the real trajectory the misalignment was seen on
     (valid_seen pick_and_place_simple-Knife-None-SideTable-3): its full-release feat_conv.pt has
     151 + 10 = 161 rows."""
@@ -29,24 +29,24 @@ def counts_31_actions() -> list[int]:
     return counts
 
 
-def rows_tensor(n: int) -> np.ndarray:
+def _make_rows_tensor(n: int) -> np.ndarray:
     """(n, C, H, H): row i is filled with the value i, so a picked row is known by its value."""
     return np.broadcast_to(np.arange(n, dtype=np.float32)[:, None, None, None], (n, C, H, H)).copy()
 
 
-def make_traj(dirpath: Path, counts: list[int] | None, rows: int | None, name: str = "feat_conv.npy",
-              plan: bool = True) -> Path:
+def _make_traj(dirpath: Path, counts: list[int] | None, rows: int | None, name: str = "feat_conv.npy",
+               plan: bool = True) -> Path:
     dirpath.mkdir(parents=True, exist_ok=True)
-    traj: dict = {"task_id": dirpath.name, "images": images_for(counts) if counts else []}
+    traj: dict = {"task_id": dirpath.name, "images": make_images(counts) if counts else []}
     if plan:
         traj["plan"] = {"low_actions": [{"api_action": {"action": "MoveAhead"}} for _ in counts]}
     (dirpath / "traj_data.json").write_text(json.dumps(traj))
     if rows is not None:
-        np.save(dirpath / name, rows_tensor(rows))
+        np.save(dirpath / name, _make_rows_tensor(rows))
     return dirpath
 
 
-def first_rows(counts: list[int]) -> list[int]:
+def _first_rows(counts: list[int]) -> list[int]:
     return list(np.cumsum([0] + counts[:-1]))
 
 
@@ -55,20 +55,20 @@ def first_rows(counts: list[int]) -> list[int]:
 
 
 def test_feat_conv_rows_tells_the_layouts_apart():
-    counts = counts_31_actions()
-    imgs = images_for(counts)
+    counts = _make_counts_31_actions()
+    imgs = make_images(counts)
     idx, layout = feat_conv_rows(32, 32, imgs)
     assert layout == "json_feat" and list(idx) == list(range(32))
     for rows in (151, 161):  # one row per image; with the FAQ's 10 copies of the last frame
         idx, layout = feat_conv_rows(rows, 32, imgs)
-        assert layout == "full" and list(idx) == first_rows(counts) + [rows - 1]
+        assert layout == "full" and list(idx) == _first_rows(counts) + [rows - 1]
     idx, layout = feat_conv_rows(40, 32, None, panoramic=True)
     assert layout == "panoramic" and list(idx) == list(range(32))
 
 
 @pytest.mark.parametrize("rows", [31, 33, 100, 150, 162])
 def test_feat_conv_rows_refuses_counts_it_cannot_map(rows):
-    imgs = images_for(counts_31_actions())
+    imgs = make_images(_make_counts_31_actions())
     with pytest.raises(FeatureError, match=rf"x/feat_conv.pt: {rows} rows for a trajectory of 31 low actions; "
                                            r"accepted: 32 .*json_feat_2.1.0.*151 / 161"):
         feat_conv_rows(rows, 32, imgs, where="x/feat_conv.pt")
@@ -78,7 +78,7 @@ def test_feat_conv_rows_without_images_accepts_only_T_plus_1():
     with pytest.raises(FeatureError, match=r"161 rows .* accepted: 32 .*give the trajectory's traj_data.json"):
         feat_conv_rows(161, 32, None)
     with pytest.raises(FeatureError, match=r"no image for low action\(s\) \[3\]"):
-        feat_conv_rows(8, 6, images_for([2, 2, 2, 0, 2]))
+        feat_conv_rows(8, 6, make_images([2, 2, 2, 0, 2]))
     with pytest.raises(FeatureError, match="at least 32"):
         feat_conv_rows(20, 32, None, panoramic=True)
 
@@ -88,13 +88,13 @@ def test_feat_conv_rows_without_images_accepts_only_T_plus_1():
 
 
 def test_full_release_file_gets_the_right_frames_not_the_first_rows(tmp_path):
-    counts = counts_31_actions()
-    traj = make_traj(tmp_path / "traj", counts, 161)
+    counts = _make_counts_31_actions()
+    traj = _make_traj(tmp_path / "traj", counts, 161)
     out = convert_feat_conv(traj / "feat_conv.npy", traj / "features" / "orig.npy", length=32, dtype="float32")
     got = np.load(out)
     assert got.shape == (32, H, H, C)
     # each action's first image, then the last row (rows 0..31 would match 1 frame in 32)
-    assert list(got[:, 0, 0, 0].astype(int)) == first_rows(counts) + [160]
+    assert list(got[:, 0, 0, 0].astype(int)) == _first_rows(counts) + [160]
     # no traj_data.json at hand: --length alone refuses a file of other than T+1 rows
     (traj / "traj_data.json").rename(tmp_path / "elsewhere.json")
     with pytest.raises(FeatureError, match=r"feat_conv.npy: 161 rows .* accepted: 32"):
@@ -109,7 +109,7 @@ def test_full_release_file_gets_the_right_frames_not_the_first_rows(tmp_path):
 
 
 def test_cli_one_file_refuses_with_exit_code_2(tmp_path, capsys):
-    traj = make_traj(tmp_path / "traj", [2, 3, 1], 9)  # 6 images: 6 or 16 rows, or T+1 = 4
+    traj = _make_traj(tmp_path / "traj", [2, 3, 1], 9)  # 6 images: 6 or 16 rows, or T+1 = 4
     assert perception_main(["convert-feat", str(traj / "feat_conv.npy"), str(tmp_path / "o.npy")]) == 2
     err = capsys.readouterr().err
     assert "feat_conv.npy: 9 rows for a trajectory of 3 low actions; accepted: 4" in err and "6 / 16" in err
@@ -122,21 +122,21 @@ def test_cli_one_file_refuses_with_exit_code_2(tmp_path, capsys):
 # a whole root
 
 
-def make_root(root: Path) -> dict[str, Path]:
+def _make_root(root: Path) -> dict[str, Path]:
     t = {
-        "feat": make_traj(root / "train" / "task-a" / "trial_1", [1, 1, 1, 1], 5),  # json_feat: T+1 rows
-        "full": make_traj(root / "train" / "task-b" / "trial_2", [3, 1, 2], 16),  # 6 images + 10
-        "bad": make_traj(root / "valid_seen" / "task-c" / "trial_3", [2, 2], 7),  # maps to nothing
-        "none": make_traj(root / "valid_seen" / "task-d" / "trial_4", [1, 1], None),  # no feat_conv
-        "test": make_traj(root / "tests_seen" / "task-e" / "trial_5", [1, 1], 3, plan=False),
+        "feat": _make_traj(root / "train" / "task-a" / "trial_1", [1, 1, 1, 1], 5),  # json_feat: T+1 rows
+        "full": _make_traj(root / "train" / "task-b" / "trial_2", [3, 1, 2], 16),  # 6 images + 10
+        "bad": _make_traj(root / "valid_seen" / "task-c" / "trial_3", [2, 2], 7),  # maps to nothing
+        "none": _make_traj(root / "valid_seen" / "task-d" / "trial_4", [1, 1], None),  # no feat_conv
+        "test": _make_traj(root / "tests_seen" / "task-e" / "trial_5", [1, 1], 3, plan=False),
     }
-    np.save(t["feat"] / "feat_conv_colorSwap1.npy", rows_tensor(5) + 100)
+    np.save(t["feat"] / "feat_conv_colorSwap1.npy", _make_rows_tensor(5) + 100)
     return t
 
 
 def test_convert_root_converts_resumes_and_reports_every_bad_file(tmp_path):
     root = tmp_path / "json_feat_2.1.0"
-    t = make_root(root)
+    t = _make_root(root)
     assert set(feat_conv_sources(t["feat"])) == {"orig", "colorswap1"}
     s = convert_root(root, progress=False)
     assert (s["trajectories"], s["converted"], s["cached"], s["no_feat_conv"], s["no_plan"]) == (5, 3, 0, 1, 1)
@@ -161,7 +161,7 @@ def test_convert_root_converts_resumes_and_reports_every_bad_file(tmp_path):
 
 def test_convert_root_in_worker_processes_and_cli(tmp_path, capsys):
     root = tmp_path / "json_feat_2.1.0"
-    t = make_root(root)
+    t = _make_root(root)
     code = perception_main(["convert-feat", "--root", str(root), "--workers", "2", "--quiet"])
     out, err = capsys.readouterr()
     assert code == 2 and "1 feature file(s) not converted" in err and "trial_3/feat_conv.npy: 7 rows" in err
@@ -205,13 +205,13 @@ def test_check_feature_files_reports_every_bad_file_at_once(tmp_path):
 
 def test_pt_files_where_torch_is_installed(tmp_path):
     torch = pytest.importorskip("torch")
-    counts = counts_31_actions()
-    traj = make_traj(tmp_path / "root" / "train" / "task" / "trial", counts, None)
-    torch.save(torch.from_numpy(rows_tensor(161)), traj / "feat_conv.pt")
-    pano = np.stack([rows_tensor(40) * v for v in range(5)])  # (views, N, C, h, w), view 2 = front
+    counts = _make_counts_31_actions()
+    traj = _make_traj(tmp_path / "root" / "train" / "task" / "trial", counts, None)
+    torch.save(torch.from_numpy(_make_rows_tensor(161)), traj / "feat_conv.pt")
+    pano = np.stack([_make_rows_tensor(40) * v for v in range(5)])  # (views, N, C, h, w), view 2 = front
     torch.save(torch.from_numpy(pano), traj / "feat_conv_colorSwap2_panoramic.pt")
     s = convert_root(tmp_path / "root", progress=False)
     assert (s["converted"], s["errors"], s["layouts"]) == (2, [], {"full": 1, "panoramic": 1})
     store = FeatureStore(traj)
-    assert list(store.read("orig", length=32)[:, 0, 0, 0].astype(int)) == first_rows(counts) + [160]
+    assert list(store.read("orig", length=32)[:, 0, 0, 0].astype(int)) == _first_rows(counts) + [160]
     np.testing.assert_array_equal(store.read("colorswap2", length=32)[:, 0, 0, 0], np.arange(32) * 2)

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 from moca_jax.perception import convert
+from moca_jax.perception.__main__ import main
 from moca_jax.perception.encoder import FrozenEncoder, load_encoder
 from moca_jax.perception.resnet import BLOCKS_PER_STAGE, IMAGENET_MEAN, IMAGENET_STD, STAGES, output_grid
 
 WIDTH = 4  # ResNet-18 topology at a tiny width: same keys and code paths, fast
 
 
-def random_state_dict(width=WIDTH, seed=0):
+def _make_random_state_dict(width=WIDTH, seed=0):
     """A torchvision-named ResNet-18 state dict (NCHW/OIHW), random but BN-realistic."""
     rng = np.random.default_rng(seed)
     sd = {}
@@ -47,7 +48,7 @@ def random_state_dict(width=WIDTH, seed=0):
 
 # --- a NumPy reference forward in PyTorch's layout (NCHW), written from the definitions ---------
 
-def np_conv(x, w, stride, pad):
+def _np_conv(x, w, stride, pad):
     x = np.pad(x, ((0, 0), (0, 0), (pad, pad), (pad, pad)))
     o, i, k, _ = w.shape
     n, _, h, wd = x.shape
@@ -60,41 +61,41 @@ def np_conv(x, w, stride, pad):
     return out
 
 
-def np_bn(x, sd, name):
+def _np_bn(x, sd, name):
     g, b, m, v = (sd[f"{name}.{k}"][None, :, None, None] for k in ("weight", "bias", "running_mean", "running_var"))
     return (x - m) / np.sqrt(v + 1e-5) * g + b
 
 
-def np_maxpool(x):
+def _np_maxpool(x):
     x = np.pad(x, ((0, 0), (0, 0), (1, 1), (1, 1)), constant_values=-np.inf)
     n, c, h, w = x.shape
     oh, ow = (h - 3) // 2 + 1, (w - 3) // 2 + 1
     return np.max([x[:, :, dy:dy + 2 * oh:2, dx:dx + 2 * ow:2] for dy in range(3) for dx in range(3)], axis=0)
 
 
-def np_resnet18(images_uint8, sd):
+def _np_resnet18(images_uint8, sd):
     x = (images_uint8.astype(np.float64) / 255.0 - IMAGENET_MEAN) / IMAGENET_STD
     x = x.transpose(0, 3, 1, 2)
-    x = np.maximum(np_bn(np_conv(x, sd["conv1.weight"], 2, 3), sd, "bn1"), 0)
-    x = np_maxpool(x)
+    x = np.maximum(_np_bn(_np_conv(x, sd["conv1.weight"], 2, 3), sd, "bn1"), 0)
+    x = _np_maxpool(x)
     for stage, stride in STAGES:
         for b in range(BLOCKS_PER_STAGE):
             p, s = f"{stage}.{b}", (stride if b == 0 else 1)
-            y = np.maximum(np_bn(np_conv(x, sd[f"{p}.conv1.weight"], s, 1), sd, f"{p}.bn1"), 0)
-            y = np_bn(np_conv(y, sd[f"{p}.conv2.weight"], 1, 1), sd, f"{p}.bn2")
+            y = np.maximum(_np_bn(_np_conv(x, sd[f"{p}.conv1.weight"], s, 1), sd, f"{p}.bn1"), 0)
+            y = _np_bn(_np_conv(y, sd[f"{p}.conv2.weight"], 1, 1), sd, f"{p}.bn2")
             if f"{p}.downsample.0.weight" in sd:
-                x = np_bn(np_conv(x, sd[f"{p}.downsample.0.weight"], s, 0), sd, f"{p}.downsample.1")
+                x = _np_bn(_np_conv(x, sd[f"{p}.downsample.0.weight"], s, 0), sd, f"{p}.downsample.1")
             x = np.maximum(x + y, 0)
     return x.transpose(0, 2, 3, 1)  # channels-last, as the project stores features
 
 
 def test_converted_state_dict_matches_numpy_reference(tmp_path):
-    sd = random_state_dict()
+    sd = _make_random_state_dict()
     src = tmp_path / "resnet18_torchvision.npz"
     np.savez(src, **sd)
     out = convert.convert_file(src, tmp_path / "encoder.npz")
     images = np.random.default_rng(1).integers(0, 256, (2, 40, 40, 3), dtype=np.uint8)
-    want = np_resnet18(images, sd)
+    want = _np_resnet18(images, sd)
 
     class P:  # a PerceptionConfig stand-in: only the fields load_encoder reads
         image_size, encoder_weights, feature_batch_size = 40, str(out), 4
@@ -112,7 +113,7 @@ def test_output_grid_per_input_size(size):
 
 
 def test_encoder_shapes_resize_and_padding():
-    sd = random_state_dict(seed=2)
+    sd = _make_random_state_dict(seed=2)
     variables, width = convert.torchvision_to_flax(sd)
     enc = FrozenEncoder(variables, width=width, image_size=64, batch_size=3)
     frames = np.random.default_rng(0).integers(0, 256, (5, 48, 48, 3), dtype=np.uint8)  # resized up to 64
@@ -124,11 +125,11 @@ def test_encoder_shapes_resize_and_padding():
 
 
 def test_bad_state_dicts_are_clear(tmp_path):
-    sd = random_state_dict()
+    sd = _make_random_state_dict()
     del sd["layer3.1.bn2.running_var"]
     with pytest.raises(convert.WeightsError, match="layer3.1.bn2.running_var"):
         convert.torchvision_to_flax(sd)
-    sd = random_state_dict()
+    sd = _make_random_state_dict()
     sd["layer2.0.conv1.weight"] = sd["layer2.0.conv1.weight"][:, :, :1, :1]
     with pytest.raises(convert.WeightsError, match="layer2_0/conv1/kernel"):
         convert.torchvision_to_flax(sd)
@@ -136,7 +137,7 @@ def test_bad_state_dicts_are_clear(tmp_path):
         convert.read_weights_file(tmp_path / "nope.npz")
     pt = tmp_path / "w.pt"
     pt.write_bytes(b"not really")
-    try:
+    try:  # torch is optional: only where it is absent is the message checked
         import torch  # noqa: F401
     except ImportError:
         with pytest.raises(convert.WeightsError, match="pip install torch"):
@@ -144,9 +145,7 @@ def test_bad_state_dicts_are_clear(tmp_path):
 
 
 def test_cli_conversions(tmp_path, capsys):
-    from moca_jax.perception.__main__ import main
-
-    np.savez(tmp_path / "sd.npz", **random_state_dict())
+    np.savez(tmp_path / "sd.npz", **_make_random_state_dict())
     assert main(["convert-weights", str(tmp_path / "sd.npz"), str(tmp_path / "enc.npz")]) == 0
     variables, meta = convert.load_encoder_variables(tmp_path / "enc.npz")
     assert meta["width"] == WIDTH and meta["format"] == convert.FORMAT

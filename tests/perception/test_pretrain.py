@@ -20,13 +20,13 @@ def _step(state, x, y):
     return (w,), {"loss": jnp.mean((x @ w - y) ** 2)}
 
 
-def _sample(rng):
+def _make_sample(rng):
     x = rng.normal(size=(8, 3)).astype(np.float32)
     return x, x @ np.array([1.0, -2.0, 0.5], np.float32)
 
 
 def test_resumed_training_equals_uninterrupted(tmp_path):
-    kw = dict(step_fn=_step, sample=_sample, seed=0, checkpoint_every=2, desc="t", progress=False)
+    kw = dict(step_fn=_step, sample=_make_sample, seed=0, checkpoint_every=2, desc="t", progress=False)
     full = train_loop(work_dir=tmp_path / "a", state=(np.zeros(3, np.float32),), steps=7, **kw)
     train_loop(work_dir=tmp_path / "b", state=(np.zeros(3, np.float32),), steps=4, **kw)  # "crash" after 4
     resumed = train_loop(work_dir=tmp_path / "b", state=(np.zeros(3, np.float32),), steps=7, **kw)

@@ -11,8 +11,12 @@ import pytest
 
 from moca_jax.alfred_spec import CLASS_TO_ID, LOW_ACTIONS
 from moca_jax.config import load_config
+from moca_jax.data import schema
+from moca_jax.env.generate import generate_dataset
 from moca_jax.perception import probe as P
 from moca_jax.perception.__main__ import main
+from moca_jax.perception.features import extract_features
+from moca_jax.perception.frames import replay
 
 from .conftest import make_root
 
@@ -21,7 +25,7 @@ TINY = str(REPO / "configs" / "tiny.py")
 FAST = P.ProbeSettings(steps=60, batch_size=256, l2=(0.01, 1.0))
 
 
-def low(action: str, object_id: str = "", receptacle: str = "") -> dict:
+def _make_low(action: str, object_id: str = "", receptacle: str = "") -> dict:
     api = {"action": action, **({"objectId": object_id} if object_id else {}),
            **({"receptacleObjectId": receptacle} if receptacle else {})}
     return {"discrete_action": {"action": action, "args": {}}, "api_action": api}
@@ -31,18 +35,18 @@ def test_targets_by_hand():
     """Frame t's next action is low action t (stop for the last frame); its target class is
     the object of the first interaction at or after t (the receptacle for PutObject)."""
     traj = {"task_id": "t", "plan": {"low_actions": [
-        low("MoveAhead_25"),
-        low("PickupObject", "Apple|1|0|0"),
-        low("RotateLeft_90"),
-        low("PutObject", "Apple|1|0|0", "Sink|2|0|0|SinkBasin"),
-        low("LookUp_15")]}}
+        _make_low("MoveAhead_25"),
+        _make_low("PickupObject", "Apple|1|0|0"),
+        _make_low("RotateLeft_90"),
+        _make_low("PutObject", "Apple|1|0|0", "Sink|2|0|0|SinkBasin"),
+        _make_low("LookUp_15")]}}
     names = [P.ACTION_LABELS[i] for i in P.frame_actions(traj)]
     assert names == ["MoveAhead_25", "PickupObject", "RotateLeft_90", "PutObject", "LookUp_15", "<<stop>>"]
     assert len(P.ACTION_LABELS) == len(LOW_ACTIONS) + 1 == 13
     apple, basin = CLASS_TO_ID["Apple"], CLASS_TO_ID["SinkBasin"]
     assert P.next_interaction_classes(traj).tolist() == [apple, apple, basin, basin, -1, -1]
     with pytest.raises(P.ProbeError, match=r"low_actions\[0\] is 'Jump'"):
-        P.frame_actions({"task_id": "t", "plan": {"low_actions": [low("Jump")]}})
+        P.frame_actions({"task_id": "t", "plan": {"low_actions": [_make_low("Jump")]}})
 
 
 def test_scores_and_baselines():
@@ -76,10 +80,6 @@ def test_visibility_probe_reads_the_asked_class():
 def sim_root(tmp_path_factory):
     """A tiny simulator root (64-px frames) with semantic 'orig' features, and a replay cache
     that the probe shares (each trajectory is rendered once)."""
-    from moca_jax.env.generate import generate_dataset
-    from moca_jax.perception.features import extract_features
-    from moca_jax.perception.frames import replay
-
     root = tmp_path_factory.mktemp("probe") / "data"
     generate_dataset(root, {"train": 5, "valid_seen": 1, "valid_unseen": 1}, seed=0, frame_size=64,
                      progress=False)
@@ -105,8 +105,6 @@ def test_probe_on_semantic_features(sim_root):
     assert act["l2"] in FAST.l2 and len(act["l2_grid"]) == len(FAST.l2)
 
     # the majority baselines, recomputed from the trajectory files
-    from moca_jax.data import schema
-
     split_file = schema.resolve_splits_file(root)
     for split in ("train", "valid_seen"):
         labels = np.concatenate([P.frame_actions(r.load()) for r in schema.iter_split(root, split_file, split)])

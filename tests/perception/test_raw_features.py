@@ -20,7 +20,7 @@ from moca_jax.perception.convert import save_variables
 from moca_jax.perception.encoder import random_encoder, resize_frames
 from moca_jax.perception.features import extract_features
 from moca_jax.pipeline import PipelineError, prepare
-from tests.data.synth import images_for, make_traj, write_root
+from tests.data.synth import make_images, make_traj, write_root
 
 JPEG_SIZE = 40  # ALFRED's are 300 x 300; resized to perception.image_size (32) before augmentation
 SEGMENTS = [["MoveAhead_25", "RotateLeft_90"], ["PickupObject"], ["MoveAhead_25"], ["PutObject"]]  # T = 5
@@ -40,7 +40,7 @@ def raw_root(tmp_path) -> Path:
     trajs: dict[str, list[dict]] = {}
     for i, ((split, _), (counts, _)) in enumerate(LAYOUTS.items()):
         traj = make_traj(SEGMENTS, seed=i)
-        traj["images"] = images_for(counts)
+        traj["images"] = make_images(counts)
         trajs.setdefault(split, []).append(traj)
     root = write_root(tmp_path / "alfred", trajs)
     rng = np.random.default_rng(0)
@@ -57,14 +57,14 @@ def cfg(tiny_cfg, raw_root):
     return tiny_cfg.replace(f"data.root={raw_root}", "data.source=alfred", "data.valid_splits=valid_seen")
 
 
-def decoded(root: Path, split: str, k: int, picked: list[int]) -> np.ndarray:
+def _decoded(root: Path, split: str, k: int, picked: list[int]) -> np.ndarray:
     """The picked JPEGs as RGB at the encoder's size: what the features must be made of."""
     folder = root / split / TASK.format(split=split, k=k) / "raw_images"
     rgb = [cv2.cvtColor(cv2.imread(str(folder / f"{i:09d}.jpg")), cv2.COLOR_BGR2RGB) for i in picked]
     return resize_frames(np.stack(rgb), 32)
 
 
-def stored(root: Path) -> dict:
+def _stored(root: Path) -> dict:
     return {(p.parts[-5], p.parts[-3][-4:], p.stem): np.load(p) for p in root.glob("*/*/*/features/*.npy")}
 
 
@@ -78,11 +78,11 @@ def test_every_variant_is_the_encoder_on_the_picked_jpegs_and_reruns_skip_it(raw
 
     summary = extract_features(cfg, progress=False, encoder=enc, raw_images=True, workers=2)
     assert summary["errors"] == [] and summary["files_written"] == 2 * 3 + 1 and summary["frames"] == 7 * 6
-    got = stored(raw_root)
+    got = _stored(raw_root)
     assert sorted(got) == sorted([("train", f"{k:04d}", v) for k in (0, 1) for v in ("orig", "colorswap1", "autoaug1")]
                                  + [("valid_seen", "0000", "orig")])  # validation: 'orig' only, as MOCA
     for (split, k), picked in PICKED.items():
-        frames = decoded(raw_root, split, k, picked)
+        frames = _decoded(raw_root, split, k, picked)
         np.testing.assert_array_equal(got[(split, f"{k:04d}", "orig")], enc.encode(frames))
         if split != "train":
             continue
@@ -95,7 +95,8 @@ def test_every_variant_is_the_encoder_on_the_picked_jpegs_and_reruns_skip_it(raw
         auto = augment_frames(frames, "autoaug1", seed=cfg.perception.augment_seed, trajectory=task)
         np.testing.assert_array_equal(got[(split, f"{k:04d}", "autoaug1")], enc.encode(auto))
     # the full release's rows are not its first T+1 JPEGs
-    assert not np.array_equal(got[("train", "0000", "orig")], enc.encode(decoded(raw_root, "train", 0, list(range(6)))))
+    assert not np.array_equal(got[("train", "0000", "orig")],
+                              enc.encode(_decoded(raw_root, "train", 0, list(range(6)))))
 
     # resumable: nothing to do; a lost file (and a crashed writer's temporary) is all a rerun redoes
     again = extract_features(cfg, progress=False, encoder=enc, raw_images=True)
@@ -105,7 +106,7 @@ def test_every_variant_is_the_encoder_on_the_picked_jpegs_and_reruns_skip_it(raw
     (store.dir / "autoaug1.npy.tmp123-0").write_bytes(b"partial")
     again = extract_features(cfg, progress=False, encoder=enc, raw_images=True)
     assert again["files_written"] == 1 and again["files_cached"] == 6 and not list(store.dir.glob("*.tmp*"))
-    after = stored(raw_root)
+    after = _stored(raw_root)
     assert all(np.array_equal(after[k], got[k]) for k in got)
     # convert-feat, rerun, leaves the files made from the raw images alone
     assert convert_root(raw_root, progress=False)["cached"] == 1

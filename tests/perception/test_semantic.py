@@ -15,7 +15,7 @@ from moca_jax.perception.frames import Frame, class_map
 from moca_jax.perception.semantic import N_CLASSES, SemanticEncoder, semantic_grid
 
 
-def hand_frame() -> Frame:
+def _make_hand_frame() -> Frame:
     """A 6x6 frame, cut 2x2 into 3x3 cells. Top-left cell: an Apple on 4 of its 9 pixels (a
     2x2 square); top-right: one Mug pixel; bottom-left: a Fridge on all 9; bottom-right: empty.
     The RGB is 90 on the Apple, 180 on the Fridge, 0 elsewhere (all three channels)."""
@@ -31,7 +31,7 @@ def hand_frame() -> Frame:
 
 
 def test_grid_equals_the_hand_computation():
-    f = hand_frame()
+    f = _make_hand_frame()
     s = 20.0
     got = semantic_grid(f.rgb, f.instances, f.objects, grid=2, scale=s)
     assert got.shape == (2, 2, N_CLASSES + 3) and got.dtype == np.float32

@@ -6,7 +6,7 @@ from moca_jax.training import loop
 
 from tests.multiprocess import gloo_available
 
-from .helpers import REFERENCE_OVERRIDES, start_script, synthetic_prepared, tiny_config
+from .helpers import REFERENCE_OVERRIDES, make_synthetic_prepared, make_tiny_config, start_script
 from .test_multiprocess import BackgroundRuns
 from .test_sharding import FOUR_DEVICES
 
@@ -40,8 +40,8 @@ def uninterrupted(tmp_path_factory, four_devices):
     """The reference: the tiny model on synthetic data, 2 epochs of 4 steps, never stopped.
     Runs in the same process reuse its compiled steps (loop's step cache)."""
     tmp = tmp_path_factory.mktemp("uninterrupted")
-    cfg = tiny_config(tmp, *REFERENCE_OVERRIDES)
-    run = loop.train(cfg, tmp / "run", progress=False, prepared=synthetic_prepared(tmp))
+    cfg = make_tiny_config(tmp, *REFERENCE_OVERRIDES)
+    run = loop.train(cfg, tmp / "run", progress=False, prepared=make_synthetic_prepared(tmp))
     return cfg, run
 
 

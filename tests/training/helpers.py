@@ -10,20 +10,23 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from moca_jax.config import load_config
 from moca_jax.data.batching import mask_targets
+from moca_jax.data.vocab import SPECIALS, WordVocab
 from moca_jax.pipeline import Prepared
+from moca_jax.training.checkpoints import RunCheckpoints
 
 REPO = Path(__file__).resolve().parents[2]
 VOCAB_SIZE = 24
-# The reference run's settings on top of tiny_config (see conftest.uninterrupted).
+# The reference run's settings on top of make_tiny_config (see conftest.uninterrupted).
 REFERENCE_OVERRIDES = ("train.log_every=3",)
 
 
-def tiny_overrides(tmp_path: Path, *overrides: str) -> list[str]:
-    """The overrides of `tiny_config` (also as `train.py --set` values)."""
+def make_tiny_overrides(tmp_path: Path, *overrides: str) -> list[str]:
+    """The overrides of `make_tiny_config` (also as `train.py --set` values)."""
     return [
         f"train.runs_dir={tmp_path / 'runs'}",
         # One cache for the whole test session: later runs skip the compiles.
@@ -32,15 +35,15 @@ def tiny_overrides(tmp_path: Path, *overrides: str) -> list[str]:
         "model.vis_dropout=0.3", "model.fpp=false", *overrides]
 
 
-def tiny_config(tmp_path: Path, *overrides: str):
+def make_tiny_config(tmp_path: Path, *overrides: str):
     """configs/tiny.py with the run and cache folders under tmp_path; CPU-fast settings.
 
     One stream (`model.fpp=false`) halves the compile time; the loop does not depend on the
     architecture (the ablation switches are checked end to end by `train.py` runs)."""
-    return load_config(REPO / "configs" / "tiny.py", tiny_overrides(tmp_path, *overrides))
+    return load_config(REPO / "configs" / "tiny.py", make_tiny_overrides(tmp_path, *overrides))
 
 
-def _sample(rng: np.random.Generator, T: int, feat_shape) -> dict:
+def _make_sample(rng: np.random.Generator, T: int, feat_shape) -> dict:
     n = int(rng.integers(3, T + 1))
     actions = rng.integers(3, 15, size=n)
     actions[-1] = 2  # <<stop>>
@@ -89,17 +92,15 @@ def _collate(samples, batch_size: int, T: int, Lg: int = 6, Li: int = 10,
     return out
 
 
-def synthetic_prepared(tmp_path: Path, n_train: int = 16, n_valid: int = 5, T: int = 8,
-                       seed: int = 0, valid_offset: float = 0.0, feat_shape=(2, 2, 8),
-                       mask_size: int = 0) -> Prepared:
+def make_synthetic_prepared(tmp_path: Path, n_train: int = 16, n_valid: int = 5, T: int = 8,
+                            seed: int = 0, valid_offset: float = 0.0, feat_shape=(2, 2, 8),
+                            mask_size: int = 0) -> Prepared:
     """A Prepared of random trajectories. `valid_offset` shifts valid_unseen's features, so
     its loss differs from valid_seen's (for the checkpoint-selection test)."""
-    from moca_jax.data.vocab import SPECIALS, WordVocab
-
     rng = np.random.default_rng(seed)
-    train = [_sample(rng, T, feat_shape) for _ in range(n_train)]
-    seen = [_sample(rng, T, feat_shape) for _ in range(n_valid)]
-    unseen = [_sample(rng, T, feat_shape) for _ in range(n_valid)]
+    train = [_make_sample(rng, T, feat_shape) for _ in range(n_train)]
+    seen = [_make_sample(rng, T, feat_shape) for _ in range(n_valid)]
+    unseen = [_make_sample(rng, T, feat_shape) for _ in range(n_valid)]
     for s in unseen:
         s["frames"] = s["frames"] + valid_offset
     vocab_path = tmp_path / "vocab.json"
@@ -138,15 +139,12 @@ def load_params_npz(path: Path) -> dict[str, np.ndarray]:
 
 
 def flat_params(params) -> dict[str, np.ndarray]:
-    import jax
     leaves = jax.tree_util.tree_flatten_with_path(params)[0]
     return {jax.tree_util.keystr(k): np.asarray(v) for k, v in leaves}
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
     """The flat parameters and the metadata of a run folder's latest checkpoint."""
-    from moca_jax.training.checkpoints import RunCheckpoints
-
     ckpts = RunCheckpoints(run_dir, create=False)
     try:
         state, meta = ckpts.restore("latest")
@@ -166,6 +164,6 @@ def assert_same_losses(got: list[dict], want: list[dict], rtol: float) -> None:
 
 
 __all__ = ["REFERENCE_OVERRIDES", "latest_checkpoint", "assert_same_losses",
-           "tiny_overrides", "tiny_config", "synthetic_prepared", "strip_timings",
+           "make_tiny_overrides", "make_tiny_config", "make_synthetic_prepared", "strip_timings",
            "start_script", "finish_script",
            "flat_params", "load_params_npz", "json"]

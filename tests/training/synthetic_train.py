@@ -1,6 +1,6 @@
 """`train.py` on synthetic data, for the multi-process tests: the command line, the distributed
 start and the loop run as they do for a user; only `pipeline.prepare` is replaced by
-`helpers.synthetic_prepared` (random trajectories, compiled in seconds).
+`helpers.make_synthetic_prepared` (random trajectories, compiled in seconds).
 
     python -m tests.training.synthetic_train DATA_DIR [--kill-at STEP] -- TRAIN_PY_ARGS...
 
@@ -30,16 +30,17 @@ def main(argv: list[str]) -> int:
     train_args = argv[split + 1:]
 
     sys.path.insert(0, str(REPO))
+    # after the path insert (train.py lives at the repository root); this is a subprocess entry point
     import train
     from moca_jax import pipeline
     from moca_jax.training import loop
 
-    from tests.training.helpers import synthetic_prepared
+    from tests.training.helpers import make_synthetic_prepared
 
     # each process its own copy (vocab.json is written): as readers of one shared data root would
     data_dir = Path(args.data_dir) / f"p{os.environ.get('JAX_PROCESS_ID', '0')}"
     data_dir.mkdir(parents=True, exist_ok=True)
-    pipeline.prepare = lambda cfg, progress=True: synthetic_prepared(data_dir)
+    pipeline.prepare = lambda cfg, progress=True: make_synthetic_prepared(data_dir)
     steps: list[int] = []
 
     def on_step(step: int) -> None:
@@ -50,7 +51,7 @@ def main(argv: list[str]) -> int:
     run_loop = loop.train
     loop.train = lambda *a, **kw: run_loop(*a, on_step=on_step, **kw)
     rc = train.main(train_args)
-    import jax
+    import jax  # left after train.main: this entry point lets train.py set JAX up first
 
     print(json.dumps({"process": jax.process_index(), "processes": jax.process_count(),
                       "first_step": steps[0] if steps else None, "rc": rc}), flush=True)

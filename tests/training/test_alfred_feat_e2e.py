@@ -15,7 +15,9 @@ import pytest
 import evaluate as evaluate_cli
 import train as train_cli
 from moca_jax.data.__main__ import main as data_main
+from moca_jax.data.features import FeatureError
 from moca_jax.perception.__main__ import main as perception_main
+from moca_jax.training import loop
 
 from .helpers import REPO
 
@@ -27,7 +29,7 @@ REAL_31 = "pick_and_place_simple-Knife-None-SideTable-3/trial_T20190918_184236_5
 pytestmark = pytest.mark.slow
 
 
-def _feat_conv(rows: int, rng: np.random.Generator) -> np.ndarray:
+def _make_feat_conv(rows: int, rng: np.random.Generator) -> np.ndarray:
     """(rows, 512, 7, 7) float32: row i holds i in channel 0 (to tell rows apart), the rest noise."""
     x = np.maximum(rng.standard_normal((rows, 512, 7, 7), dtype=np.float32), 0)
     x[:, 0] = np.arange(rows, dtype=np.float32)[:, None, None]
@@ -58,7 +60,7 @@ def root(alfred_valid_root, tmp_path_factory) -> Path:
             traj = json.loads((d / "traj_data.json").read_text())
             T, n_images = len(traj["plan"]["low_actions"]), len(traj["images"])
             rows = n_images + 10 if task == REAL_31 or k % 2 else T + 1
-            np.save(d / "feat_conv.npy", _feat_conv(rows, rng))
+            np.save(d / "feat_conv.npy", _make_feat_conv(rows, rng))
             k += 1
     (data / "splits").mkdir()
     (data / "splits" / "oct21.json").symlink_to(splits_file)
@@ -68,7 +70,7 @@ def root(alfred_valid_root, tmp_path_factory) -> Path:
     return root
 
 
-def overrides(root: Path, tmp: Path) -> list[str]:
+def _make_overrides(root: Path, tmp: Path) -> list[str]:
     sets = [f"data.root={root}", "data.train_split=valid_seen", "data.valid_splits=valid_unseen",
             f"train.runs_dir={tmp / 'runs'}",
             f"train.compilation_cache={os.environ.get('MOCA_TEST_JAX_CACHE', tmp / 'jax_cache')}",
@@ -92,7 +94,7 @@ def test_the_misaligned_trajectory_gets_its_own_frames(root):
 
 
 def test_da_and_bad_files_are_one_message_before_training(root, tmp_path, capsys):
-    args = overrides(root, tmp_path)
+    args = _make_overrides(root, tmp_path)
     assert train_cli.main([*args, "--set", "data.da=true", "--prepare-only"]) == 2
     err = capsys.readouterr().err
     assert "ALFRED ships only the original frames' features" in err and "--set data.da=false" in err
@@ -113,7 +115,7 @@ def test_da_and_bad_files_are_one_message_before_training(root, tmp_path, capsys
 
 
 def test_trains_then_says_it_is_finished_and_evaluation_refuses_cleanly(root, tmp_path, capsys):
-    args = overrides(root, tmp_path)
+    args = _make_overrides(root, tmp_path)
     assert train_cli.main(args) == 0
     run = tmp_path / "runs" / "alfred_feat_quick"
     valid = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
@@ -134,9 +136,6 @@ def test_trains_then_says_it_is_finished_and_evaluation_refuses_cleanly(root, tm
 
 
 def test_a_feature_error_mid_run_is_one_line_and_exit_2(monkeypatch, tmp_path, capsys):
-    from moca_jax.data.features import FeatureError
-    from moca_jax.training import loop
-
     def bad_batch(*args, **kwargs):
         raise FeatureError("x/features/orig.npy: feature array has shape (3, 7, 7, 8), expected (4, 7, 7, 8)")
 

@@ -10,7 +10,7 @@ import pytest
 from moca_jax.training import loop
 from moca_jax.training.checkpoints import RunCheckpoints, load_for_inference, read_metrics
 
-from .helpers import flat_params, latest_checkpoint, strip_timings, synthetic_prepared, tiny_config
+from .helpers import flat_params, latest_checkpoint, make_synthetic_prepared, make_tiny_config, strip_timings
 
 
 class Kill(Exception):
@@ -47,7 +47,7 @@ def test_resume_equals_uninterrupted(uninterrupted, tmp_path, interrupt):
     cfg, ref_run = uninterrupted
     # checkpoint_every may differ between a run and its resume (it changes nothing computed).
     cfg = cfg.replace("train.checkpoint_every=5", f"train.runs_dir={tmp_path / 'runs'}")
-    prepared = synthetic_prepared(tmp_path)
+    prepared = make_synthetic_prepared(tmp_path)
     stop_at = 7 if interrupt == "kill" else 5
 
     def stop(step):
@@ -73,7 +73,7 @@ def test_resume_with_other_config_is_refused(uninterrupted, tmp_path):
     cfg, run = uninterrupted
     other = cfg.replace("train.lr=0.5", "model.hstate_dropout=0.1")
     with pytest.raises(loop.ResumeError) as e:
-        loop.train(other, run, progress=False, prepared=synthetic_prepared(tmp_path))
+        loop.train(other, run, progress=False, prepared=make_synthetic_prepared(tmp_path))
     msg = str(e.value)
     assert "train.lr: 0.001 -> 0.5" in msg and "model.hstate_dropout" in msg and "--fresh" in msg
     assert "train.epochs" not in msg
@@ -90,8 +90,8 @@ def test_checkpoint_selection(tmp_path, monkeypatch):
         return {"loss": loss}
 
     monkeypatch.setattr(loop, "evaluate_split", fake_eval)
-    cfg = tiny_config(tmp_path, "train.epochs=3")
-    run = loop.train(cfg, tmp_path / "run", progress=False, prepared=synthetic_prepared(tmp_path))
+    cfg = make_tiny_config(tmp_path, "train.epochs=3")
+    run = loop.train(cfg, tmp_path / "run", progress=False, prepared=make_synthetic_prepared(tmp_path))
     ckpts = RunCheckpoints(run, create=False)
     try:
         seen, unseen = ckpts.meta("best_seen"), ckpts.meta("best_unseen")

@@ -15,7 +15,7 @@ def _ce(logits, label):
     return float(np.log(np.exp(z).sum()) - z[label])
 
 
-def _case(seed=0):
+def _make_case(seed=0):
     rng = np.random.default_rng(seed)
     B, T, A, K = 2, 4, 5, 6
     batch = {
@@ -38,7 +38,7 @@ def _case(seed=0):
 
 def test_losses_match_hand_computation():
     cfg = load_config(CONFIGS / "tiny.py")
-    out, batch = _case()
+    out, batch = _make_case()
     total, terms = compute_losses(out, batch, cfg)
     real = [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1)]
     # Action CE: sum over real steps, divided by B x the longest length = 2 x 3 entries (MOCA's
@@ -60,7 +60,7 @@ def test_losses_match_hand_computation():
 def test_loss_norm_steps_normalises_by_real_steps_alone():
     """`train.loss_norm=steps` divides by the 5 real steps; `model.mask_padding` (the
     softmaxes' switch) leaves the loss alone."""
-    out, batch = _case()
+    out, batch = _make_case()
     faithful = compute_losses(out, batch, load_config(CONFIGS / "tiny.py"))[1]
     steps = compute_losses(out, batch, load_config(CONFIGS / "tiny.py", ["train.loss_norm=steps"]))[1]
     masked = compute_losses(out, batch, load_config(CONFIGS / "tiny.py", ["model.mask_padding=true"]))[1]
@@ -74,7 +74,7 @@ def test_loss_norm_steps_normalises_by_real_steps_alone():
 @pytest.mark.parametrize("loss_norm", ["batch", "steps"])
 def test_filler_rows_contribute_nothing(loss_norm):
     cfg = load_config(CONFIGS / "tiny.py", [f"train.loss_norm={loss_norm}"])
-    out, batch = _case()
+    out, batch = _make_case()
     ref = compute_losses(out, batch, cfg)[1]
     # Append a filler row with garbage targets and outputs.
     rng = np.random.default_rng(9)
@@ -102,7 +102,7 @@ def test_weighted_mask_bce_hand_case():
 
 def test_no_interaction_steps_give_zero_class_loss():
     cfg = load_config(CONFIGS / "tiny.py")
-    out, batch = _case()
+    out, batch = _make_case()
     batch["interact"][:] = False
     terms = compute_losses(out, batch, cfg)[1]
     assert float(terms["loss_class"]) == 0.0 and np.isfinite(float(terms["loss"]))

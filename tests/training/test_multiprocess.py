@@ -14,7 +14,7 @@ import numpy as np
 from moca_jax.training.checkpoints import read_metrics
 from tests.multiprocess import check_ok, finish, needs_gloo, start, start_one
 
-from .helpers import assert_same_losses, latest_checkpoint, tiny_overrides
+from .helpers import assert_same_losses, latest_checkpoint, make_tiny_overrides
 
 # 16 synthetic samples / batch 4: one epoch of 4 steps; `latest` saved at steps 2 and 4. The kill
 # comes before the epoch's validation, so the killed run compiles no eval step (CI time).
@@ -24,8 +24,8 @@ WAIT_S = 300  # a bound on every wait, far above what it takes (about 40 s alone
 
 def _train(tmp_path, name: str, *extra: str) -> list[str]:
     """`python -m tests.training.synthetic_train` (train.py on synthetic data) into run `name`."""
-    sets = [a for o in tiny_overrides(tmp_path, "train.epochs=1", "train.log_every=3",
-                                                      "train.checkpoint_every=2") for a in ("--set", o)]
+    sets = [a for o in make_tiny_overrides(tmp_path, "train.epochs=1", "train.log_every=3",
+                                           "train.checkpoint_every=2") for a in ("--set", o)]
     return ["-m", "tests.training.synthetic_train", str(tmp_path / f"data_{name}"), *extra, "--",
             "--config", "configs/tiny.py", *sets, "--run-dir", str(tmp_path / name), "--no-progress"]
 

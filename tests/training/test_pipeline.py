@@ -7,11 +7,11 @@ import pytest
 
 from moca_jax import pipeline
 
-from .helpers import tiny_config
+from .helpers import make_tiny_config
 
 
 def test_alfred_root_missing_is_one_clear_error(tmp_path):
-    cfg = tiny_config(tmp_path, "data.source=alfred", f"data.root={tmp_path / 'nowhere'}")
+    cfg = make_tiny_config(tmp_path, "data.source=alfred", f"data.root={tmp_path / 'nowhere'}")
     with pytest.raises(pipeline.PipelineError, match="data.root.*does not exist.*json_feat_2.1.0"):
         pipeline.prepare(cfg, progress=False)
     assert not (tmp_path / "nowhere").exists()  # nothing generated
@@ -19,6 +19,6 @@ def test_alfred_root_missing_is_one_clear_error(tmp_path):
 
 def test_alfred_root_without_split_folder(tmp_path):
     (tmp_path / "alfred" / "train").mkdir(parents=True)
-    cfg = tiny_config(tmp_path, "data.source=alfred", f"data.root={tmp_path / 'alfred'}")
+    cfg = make_tiny_config(tmp_path, "data.source=alfred", f"data.root={tmp_path / 'alfred'}")
     with pytest.raises(pipeline.PipelineError, match="no split folder valid_seen, valid_unseen"):
         pipeline.prepare(cfg, progress=False)

@@ -14,22 +14,22 @@ FOUR_DEVICES = """
 import json, sys
 from pathlib import Path
 import jax, numpy as np
-from tests.training.helpers import REFERENCE_OVERRIDES, tiny_config, synthetic_prepared
+from tests.training.helpers import REFERENCE_OVERRIDES, make_synthetic_prepared, make_tiny_config
 from moca_jax.training import loop, sharding
 
 assert jax.device_count() == 4, jax.devices()
 tmp = Path(sys.argv[1])
 mesh = sharding.make_mesh()
-prepared = synthetic_prepared(tmp)
+prepared = make_synthetic_prepared(tmp)
 batch = sharding.shard_batch(prepared.example_batch(4), mesh)
 shards = {k: v.sharding.shard_shape(v.shape)[0] for k, v in batch.items()}
 
 try:  # 6 rows do not split over 4 devices: one clear error before anything is built
-    loop.train(tiny_config(tmp, "train.batch_size=6"), tmp / "bad", progress=False, prepared=prepared)
+    loop.train(make_tiny_config(tmp, "train.batch_size=6"), tmp / "bad", progress=False, prepared=prepared)
     bad = "no error"
 except ValueError as e:
     bad = str(e)
-loop.train(tiny_config(tmp, *REFERENCE_OVERRIDES), tmp / "run", progress=False, prepared=prepared)
+loop.train(make_tiny_config(tmp, *REFERENCE_OVERRIDES), tmp / "run", progress=False, prepared=prepared)
 print(json.dumps({"shards": shards, "bad": bad}))
 """
 

@@ -20,20 +20,20 @@ from tests.models.util import tjit
 VOCAB = 30
 
 
-def _cfg(*extra):
+def _make_cfg(*extra):
     return load_config(CONFIGS / "tiny.py", ["train.lr=3e-3", "model.dhid=32", "model.demb=16",
                                               *extra])
 
 
-def _batch(seed=0):
+def _make_batch(seed=0):
     return random_batch(seed, B=4, T=8, Lg=3, Li=5, vocab_size=VOCAB, hw=3, C=8)
 
 
 class Run:
     def __init__(self):
-        self.cfg = _cfg()
+        self.cfg = _make_cfg()
         self.model = build_model(self.cfg.model, VOCAB)
-        self.batch = _batch()
+        self.batch = _make_batch()
         self.tx = make_optimizer(self.cfg.train, steps_per_epoch=100)
         params = tjit(lambda b: init_params(self.model, b, 0))(self.batch)
         self.state = TrainState.create(params, self.tx)
@@ -75,7 +75,7 @@ def test_adam_matches_torch_update_rule():
 def test_deferred_gradients_equal_plain_autodiff():
     """Deferred == plain autodiff, and the decoder's two ways of reading the attended language
     (projected tokens or the per-step matmul, `language_projected`) give the same numbers."""
-    cfg = _cfg("model.vis_dropout=0.2", "model.hstate_dropout=0.2")
+    cfg = _make_cfg("model.vis_dropout=0.2", "model.hstate_dropout=0.2")
     model = build_model(cfg.model, VOCAB)
     batch = random_batch(3, B=2, T=5, Lg=3, Li=4, vocab_size=VOCAB, hw=3, C=8)
     rngs = {"dropout": jax.random.key(7)}
@@ -115,7 +115,7 @@ def test_train_step_is_deterministic_and_advances(run):
                        "action_acc", "class_acc", "grad_norm"}
 
 
-# One train step from seed 0 on `_batch(0)` with `_cfg()`. These numbers change only when the
+# One train step from seed 0 on `_make_batch(0)` with `_make_cfg()`. These numbers change only when the
 # model, the losses, the initialisation, the optimiser or the fake batch change ON PURPOSE:
 # then rerun this test, check that the change explains the difference, and paste the new
 # values (print them with `pytest tests/training/test_step.py -k regression -s`).

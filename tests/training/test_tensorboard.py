@@ -8,11 +8,12 @@ import sys
 
 import pytest
 
+from moca_jax import plot
 from moca_jax.config import ConfigError
 from moca_jax.training import loop, tensorboard
 from moca_jax.training.checkpoints import read_metrics
 
-from .helpers import strip_timings, synthetic_prepared
+from .helpers import make_synthetic_prepared, strip_timings
 
 
 class Kill(Exception):
@@ -30,7 +31,7 @@ def test_event_files_mirror_metrics_across_a_resume(uninterrupted, tmp_path):
     cfg, ref_run = uninterrupted
     # The switch changes nothing computed: the reference run's compiled steps are reused.
     cfg = cfg.replace("train.tensorboard=true", f"train.runs_dir={tmp_path / 'runs'}")
-    prepared = synthetic_prepared(tmp_path)
+    prepared = make_synthetic_prepared(tmp_path)
     run = tmp_path / "run"
 
     def kill(step):
@@ -55,8 +56,6 @@ def test_event_files_mirror_metrics_across_a_resume(uninterrupted, tmp_path):
 
     # The pictures of this real run's records.
     pytest.importorskip("matplotlib")
-    from moca_jax import plot
-
     assert plot.main([str(run), str(ref_run), "--out", str(tmp_path / "plots"),
                       "--metrics", "loss,action_acc,class_acc"]) == 0
     assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == \
