@@ -134,7 +134,8 @@ class Conv(nn.Module):
     """Channels-last torch Conv2d / ConvTranspose2d with torch's initialisation.
 
     torch computes fan_in from its weight: in*k*k for Conv2d, out*k*k for ConvTranspose2d (whose
-    weight is stored (in, out, k, k)).
+    weight is stored (in, out, k, k)). The transposed conv is torch's ConvTranspose2d(k=4, s=2,
+    p=1), the one ALFRED's mask decoder uses: `kernel=4, stride=2, padding=((2, 2), (2, 2))`.
     """
 
     features: int
@@ -146,14 +147,59 @@ class Conv(nn.Module):
 
     @nn.compact
     def __call__(self, x):
-        cls = nn.ConvTranspose if self.transpose else nn.Conv
-        kwargs = dict(features=self.features, kernel_size=(self.kernel, self.kernel),
-                      strides=(self.stride, self.stride), padding=self.padding, name="conv")
+        kwargs = dict(features=self.features, name="conv")
         if self.torch_init:
             fan_in = (self.features if self.transpose else x.shape[-1]) * self.kernel ** 2
             bound = 1.0 / math.sqrt(fan_in)
             kwargs.update(kernel_init=torch_uniform(bound), bias_init=torch_uniform(bound))
-        return cls(**kwargs)(x)
+        if self.transpose:
+            if (self.kernel, self.stride, self.padding) != (4, 2, ((2, 2), (2, 2))):
+                raise ValueError("Conv(transpose=True) is torch's ConvTranspose2d(k=4, s=2, p=1): "
+                                 "kernel=4, stride=2, padding=((2, 2), (2, 2)); got "
+                                 f"kernel={self.kernel}, stride={self.stride}, padding={self.padding}")
+            return UpConv2x(**kwargs)(x)
+        return nn.Conv(kernel_size=(self.kernel, self.kernel), strides=(self.stride, self.stride),
+                       padding=self.padding, **kwargs)(x)
+
+
+# For each output phase (even, odd) along one axis, which kernel tap of the transposed conv
+# meets the input at offsets -1, 0, +1 (None: none).
+_PHASE_TAPS = ((0, 2, None), (None, 1, 3))
+
+
+class UpConv2x(nn.Module):
+    """`nn.ConvTranspose(features, (4, 4), strides=(2, 2), padding=((2, 2), (2, 2)))`, the same
+    parameters and outputs, computed as one 3x3 conv to 4x the channels followed by a
+    depth-to-space shuffle (a sub-pixel conv). A transposed conv convolves the zero-dilated
+    input, which XLA's CPU backend runs 4-5x slower, backward pass included."""
+
+    features: int
+    kernel_init: Any = nn.linear.default_kernel_init
+    bias_init: Any = nn.initializers.zeros
+
+    @nn.compact
+    def __call__(self, x):
+        C, F = x.shape[-1], self.features
+        w = self.param("kernel", self.kernel_init, (4, 4, C, F))
+        b = self.param("bias", self.bias_init, (F,))
+        # Output pixel (2i + a, 2j + c) sums input pixels (i + dy - 1, j + dx - 1), dy, dx in
+        # 0..2, each times the kernel tap (_PHASE_TAPS[a][dy], _PHASE_TAPS[c][dx]).
+        zero = jnp.zeros((C, F), w.dtype)
+
+        def tap(a, dy, c, dx):
+            ky, kx = _PHASE_TAPS[a][dy], _PHASE_TAPS[c][dx]
+            return zero if ky is None or kx is None else w[ky, kx]
+
+        k = jnp.stack([jnp.stack([jnp.stack([jnp.stack([tap(a, dy, c, dx) for c in range(2)], axis=1)
+                                             for a in range(2)], axis=1)
+                                  for dx in range(3)])
+                       for dy in range(3)])  # (3, 3, C, 2, 2, F): [dy, dx, C, a, c, F]
+        y = jax.lax.conv_general_dilated(x, k.reshape(3, 3, C, 4 * F), (1, 1), ((1, 1), (1, 1)),
+                                         dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        h, wd = y.shape[-3:-1]
+        y = y.reshape(y.shape[:-3] + (h, wd, 2, 2, F))
+        y = jnp.swapaxes(y, -4, -3).reshape(y.shape[:-5] + (2 * h, 2 * wd, F))
+        return y + b
 
 
 def embed(num: int, features: int, torch_init: bool, name: str | None = None) -> nn.Embed:

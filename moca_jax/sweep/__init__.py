@@ -1,6 +1,6 @@
 """Ablation sweeps: the paper's tables, trained and evaluated by one command, over seeds.
 
-    python -m moca_jax.sweep --preset table3 --seeds 3 --config configs/quick.py
+    python -m moca_jax.sweep --preset table3 --seeds 3 --config configs/sweep.py
 
 A preset is a list of rows (each a set of dotted config overrides, with the paper's numbers for
 that row). Every (row, seed) is one *run*: train, then evaluate on the validation splits. Runs

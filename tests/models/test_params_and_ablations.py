@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import flax.linen as nn
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from moca_jax.config import load_config
 from moca_jax.models import build_model, count_params, torch_equivalent_count
+from moca_jax.models.layers import Conv, UpConv2x
 from moca_jax.models.fake_batch import random_batch
 from moca_jax.models.moca import language_projected, upgrade_params
 from moca_jax.training.losses import compute_losses, step_masks, weighted_mask_bce
@@ -150,3 +153,23 @@ def test_bfloat16_matmuls_train_close_to_float32_and_act_in_float32():
     err = sum(float(np.sum((np.asarray(a) - np.asarray(b)) ** 2)) for a, b in zip(g32, g16))
     assert 0 < err ** 0.5 < 1e-2 * sum(float(np.sum(np.asarray(a) ** 2)) for a in g32) ** 0.5
     assert acting["bfloat16"] == acting["float32"] and "bf16" not in acting["float32"]
+
+
+def test_subpixel_transposed_conv_equals_flax_conv_transpose():
+    """The mask decoder's ConvTranspose2d(k=4, s=2, p=1), computed as a sub-pixel conv: the
+    same parameters, outputs and gradients as nn.ConvTranspose on odd and even sizes."""
+    for shape in ((3, 7, 7, 5), (2, 6, 9, 4)):
+        x = jax.random.normal(jax.random.key(1), shape)
+        ref = nn.ConvTranspose(6, (4, 4), strides=(2, 2), padding=((2, 2), (2, 2)),
+                               bias_init=nn.initializers.normal(1.0))
+        params = ref.init(jax.random.key(0), x)
+        ours = UpConv2x(6)
+        assert jax.tree.map(np.shape, ours.init(jax.random.key(0), x)) == jax.tree.map(np.shape, params)
+        np.testing.assert_allclose(ours.apply(params, x), ref.apply(params, x), rtol=1e-5, atol=1e-5)
+        assert ours.apply(params, x).shape == (shape[0], 2 * shape[1], 2 * shape[2], 6)
+        g_ours, g_ref = (jax.grad(lambda p, xs, m=m: (m.apply(p, xs) ** 2 * jnp.arange(6)).sum(),
+                                  argnums=(0, 1))(params, x) for m in (ours, ref))
+        for a, b in zip(jax.tree.leaves(g_ours), jax.tree.leaves(g_ref)):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
+    with pytest.raises(ValueError, match="ConvTranspose2d"):
+        Conv(4, 3, transpose=True, stride=2, padding="SAME").init(jax.random.key(0), x)

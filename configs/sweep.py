@@ -1,0 +1,22 @@
+"""The ablation sweeps' base config: `configs/cpu.py` trained for 3 epochs instead of 6.
+
+Sized so that the paper's Table 3 (8 rows x 3 seeds) runs in about 6 hours on a 2-core CPU:
+cpu.py's data (2,000 training trajectories, 120 episodes per validation split), model,
+privileged semantic perception, oracle instance masks and batches of similar lengths, with
+3 epochs (4,500 steps of batch 8 with DA; 2,250 without) at lr 1e-3 and the x0.1 step after
+2. Table 4 and the input ablations share its "full" training with Table 3's row (a).
+
+    python -m moca_jax.sweep --preset table3 --seeds 3 --config configs/sweep.py
+"""
+
+from pathlib import Path
+
+from moca_jax.config import Config, load_config
+
+
+def get_config() -> Config:
+    cfg = load_config(Path(__file__).with_name("cpu.py"))
+    cfg.name = "sweep"
+    cfg.train.epochs = 3
+    cfg.train.lr_decay_epochs = 2
+    return cfg
