@@ -34,7 +34,16 @@ class DataConfig:
     # ALFRED-layout data root: <root>/<split>/<task>/<trial>/traj_data.json (+ features, pp).
     root: str = "data/sim"
     # 'sim': the embedded simulator; missing data is generated. 'alfred': an existing ALFRED root.
+    # 'alfred_grounded': ALFRED's own trajectories and language (from `alfred_root`) replayed on
+    # the rebuilt floor plans; the kept ones, their scenes and features are written under `root`.
     source: str = "sim"
+    # data.source='alfred_grounded': ALFRED's json_2.1.0 folder (<alfred_root>/<split>/<task>/<trial>/
+    # traj_data.json), read only; and how many of each split's trajectories to replay (0 = all),
+    # chosen in a fixed pseudo-random order (moca_jax/env/grounded_data.py).
+    alfred_root: str = ""
+    alfred_trajectories: dict[str, int] = field(
+        default_factory=lambda: {"train": 0, "valid_seen": 0, "valid_unseen": 0}
+    )
     # Split file (ALFRED's oct21.json format); empty = <root>/splits.json.
     splits_file: str = ""
     train_split: str = "train"
@@ -433,7 +442,7 @@ def set_value(cfg: Config, key: str, value: Any) -> None:
 
 
 _CHOICES = {
-    "data.source": ("sim", "alfred"),
+    "data.source": ("sim", "alfred", "alfred_grounded"),
     "data.vocab_from": ("train", "all"),
     "model.ipm_lang": ("goal", "instr", "goal_instr", "none"),
     "model.apm_lang": ("goal", "instr", "goal_instr", "none"),
@@ -456,7 +465,8 @@ LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode"
                               "perception.semantic_grid": 7, "perception.semantic_scale": 20.0,
                               "train.tensorboard": False, "train.loss_norm": "batch",
                               "eval.mask_shape": "instance", "data.max_valid_annotations": 0,
-                              "data.length_grouping": 0}
+                              "data.length_grouping": 0, "data.alfred_root": "",
+                              "data.alfred_trajectories": {"train": 0, "valid_seen": 0, "valid_unseen": 0}}
 
 
 def validate(cfg: Config) -> None:
@@ -485,6 +495,19 @@ def validate(cfg: Config) -> None:
         value = getattr(getattr(cfg, section), leaf)
         if not 0.0 <= value < 1.0:
             raise ConfigError(f"config key {key!r} must be in [0, 1), got {value!r}")
+    if cfg.data.source == "alfred_grounded":
+        if not cfg.data.alfred_root:
+            raise ConfigError("config key 'data.alfred_root' is empty; data.source='alfred_grounded' needs ALFRED's "
+                              "json_2.1.0 folder (<alfred_root>/<split>/<task>/<trial>/traj_data.json)")
+        if cfg.data.splits_file:
+            raise ConfigError(f"config key 'data.splits_file' is {cfg.data.splits_file!r}; with "
+                              "data.source='alfred_grounded' it must be empty: the grounded root writes its own "
+                              "<data.root>/splits.json of the trajectories its replay kept")
+        bad = {k: v for k, v in cfg.data.alfred_trajectories.items()
+               if k not in ("train", "valid_seen", "valid_unseen") or v < 0}
+        if bad:
+            raise ConfigError(f"config key 'data.alfred_trajectories' has {bad}; expected counts >= 0 (0 = all) "
+                              "for train, valid_seen, valid_unseen")
     if not cfg.data.feature_variants or cfg.data.feature_variants[0] != "orig":
         raise ConfigError("config key 'data.feature_variants' must start with 'orig'")
 

@@ -2,11 +2,15 @@
 
 `prepare(cfg)` runs, in order, only the stages whose output is missing or stale:
 
-1. simulator dataset  (`data.source == 'sim'` and `<data.root>/splits.json` absent)
+1. simulator dataset  (`data.source == 'sim'` and `<data.root>/splits.json` absent), or, with
+   `data.source == 'alfred_grounded'`, ALFRED's own trajectories from `data.alfred_root` replayed
+   on their rebuilt floor plans, the kept ones written under `data.root` with the scenes
+   (`moca_jax.env.grounded_data`; a rerun replays only what is new)
 2. preprocessing + word vocabulary (ALFRED's `pp`, cached next to the data)
 3. the frame encoder (`perception.encoder.config_encoder`: the frozen ResNet-18's weights,
    pretrained when missing, or the semantic encoder of `perception.mode='semantic'`)
-4. features of every trajectory and augmentation variant (`perception.features`)
+4. features of every trajectory and augmentation variant (`perception.features`; the grounded
+   source's frames are rendered on the rebuilt floor plans)
 
 With `data.source == 'alfred'` nothing is generated: a missing root or feature file is one
 `PipelineError` saying what to run (or, for the DA variants ALFRED does not ship, which switch
@@ -116,6 +120,22 @@ def _sim_data(cfg: Config, root: Path, progress: bool) -> None:
         raise PipelineError(f"config key 'data.sim_trajectories': {e}") from None
 
 
+def _grounded_data(cfg: Config, root: Path, splits: Sequence[str], progress: bool) -> dict:
+    """ALFRED's trajectories of `splits` on the rebuilt floor plans (what is missing or stale)."""
+    from moca_jax.env.grounded_data import GroundingError, format_report, prepare_grounded_root
+    from moca_jax.env.scene import SceneError
+
+    counts = {s: int(cfg.data.alfred_trajectories.get(s, 0)) for s in splits}
+    try:
+        report = prepare_grounded_root(cfg.data.alfred_root, root, counts, frame_size=cfg.env.frame_size,
+                                       progress=progress)
+    except (GroundingError, SceneError) as e:
+        raise PipelineError(str(e)) from None
+    if progress:
+        print(format_report(report), flush=True)
+    return report
+
+
 def _check_alfred_root(cfg: Config, root: Path, splits: Sequence[str]) -> None:
     if not root.is_dir():
         raise PipelineError(
@@ -207,6 +227,8 @@ def prepare(cfg: Config, progress: bool = True) -> Prepared:
 
     if d.source == "sim":
         stage("simulator data", lambda: _sim_data(cfg, root, progress))
+    elif d.source == "alfred_grounded":
+        stage("grounded data", lambda: _grounded_data(cfg, root, splits, progress))
     else:
         _check_alfred_root(cfg, root, splits)
     pre = stage("preprocessing", lambda: preprocess_root(
@@ -216,7 +238,7 @@ def prepare(cfg: Config, progress: bool = True) -> Prepared:
     train = split_samples(d, pre.splits[d.train_split], train=True)
     valid = {s: split_samples(d, pre.splits[s], train=False) for s in d.valid_splits}
 
-    if d.source == "sim":
+    if d.source in ("sim", "alfred_grounded"):  # frames the simulator renders
         def encoder():
             from moca_jax.perception.encoder import config_encoder
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from moca_jax import alfred_spec
 from moca_jax.env.render import DEFAULT_FOV, Renderer
+from moca_jax.env.scene import grounded as gs
 from moca_jax.env.scene import (CAMERA_HEIGHT, GRID, HORIZONS, UNSEEN_SCENES, AgentPose, Scene, SceneError,
                                 agent_pose_from_alfred, check_pose_angles, footprint, scene_from_alfred)
 from moca_jax.env.tasks import Task, TaskError, goal_conditions_met, subgoal_satisfied
@@ -68,11 +69,16 @@ class Env:
       alfred_state_reset: replicate ALFRED's reset-to-empty quirk of the heated/cooled/cleaned
         sets (see World); default False.
       min_reach_distance: GotoLocation subgoal criterion in actions (MOCA: 5, ALFRED HEAD: 3).
+      grounded_scenes: where ALFRED's own trajectories find their rebuilt floor plans: a folder
+        of `alfred-scenes` files (FloorPlan<n>.json), a `scene.grounded.FloorPlans` or a
+        {scene_num: Scene} mapping. With it, `reset` starts an ALFRED trajectory (one whose
+        `sim` key is absent or names a grounded floor plan) from its own initial state on its
+        floor plan; without it such a trajectory is one EnvError saying so.
     """
 
     def __init__(self, frame_size: int = alfred_spec.FRAME_SIZE, *, fov: float = DEFAULT_FOV,
                  reach: float = VISIBILITY_DISTANCE, alfred_state_reset: bool = False,
-                 min_reach_distance: int = 5):
+                 min_reach_distance: int = 5, grounded_scenes=None):
         if int(frame_size) <= 0:
             raise EnvError(f"frame_size (config key env.frame_size) must be positive, got {frame_size!r}")
         if not 10.0 <= float(fov) <= 170.0:
@@ -87,6 +93,7 @@ class Env:
         self.reach = float(reach)
         self.alfred_state_reset = bool(alfred_state_reset)
         self.min_reach_distance = int(min_reach_distance)
+        self.grounded_scenes = _floor_plans(grounded_scenes)
         self.world: World | None = None
         self.scene: Scene | None = None
         self.task: Task | None = None
@@ -98,7 +105,7 @@ class Env:
         self._renderers: dict[tuple[int, int], Renderer] = {}
 
     @classmethod
-    def from_config(cls, env_cfg) -> "Env":
+    def from_config(cls, env_cfg, *, grounded_scenes=None) -> "Env":
         """An Env from a config's `env` section (moca_jax.config.EnvConfig, duck-typed: this
         package does not import the config module)."""
         unseen = tuple(getattr(env_cfg, "unseen_scenes", UNSEEN_SCENES))
@@ -108,7 +115,8 @@ class Env:
         return cls(int(env_cfg.frame_size), fov=float(getattr(env_cfg, "fov", DEFAULT_FOV)),
                    reach=float(getattr(env_cfg, "reach", VISIBILITY_DISTANCE)),
                    alfred_state_reset=bool(getattr(env_cfg, "alfred_state_reset", False)),
-                   min_reach_distance=int(getattr(env_cfg, "min_reach_distance", 5)))
+                   min_reach_distance=int(getattr(env_cfg, "min_reach_distance", 5)),
+                   grounded_scenes=grounded_scenes)
 
     # -- setup ------------------------------------------------------------------------------------
     def reset(self, traj: dict) -> Observation:
@@ -118,6 +126,8 @@ class Env:
         sd = traj.get("scene")
         if not isinstance(sd, dict):
             raise EnvError("traj_data: missing key 'scene' (a dict with scene_num, random_seed, object_poses, ...)")
+        if is_grounded(traj) or (self.grounded_scenes is not None and "sim" not in traj):
+            return self._reset_grounded(traj, sd)
         try:
             scene = scene_from_alfred(sd, "traj_data.scene")
             pose = agent_pose_from_alfred(sd, "traj_data.scene")
@@ -130,6 +140,26 @@ class Env:
                 task = Task.from_traj(traj)
             except TaskError as e:
                 raise EnvError(str(e)) from None
+        plan = traj.get("plan", {})
+        high = plan.get("high_pddl", []) if isinstance(plan, dict) else []
+        return self.reset_scene(scene, pose, task=task, high_pddl=high)
+
+    def _reset_grounded(self, traj: dict, sd: dict) -> Observation:
+        """ALFRED's own trajectory: its initial state (object_poses, toggles, dirt, init pose) on
+        its rebuilt floor plan, with the task of its `task_type` / `pddl_params`."""
+        num = sd.get("scene_num")
+        if self.grounded_scenes is None:
+            raise EnvError(f"traj_data: an ALFRED trajectory of FloorPlan{num}, which runs on ALFRED's rebuilt floor "
+                           "plans: give the Env their folder (Env(grounded_scenes=DIR), written by `python -m "
+                           "moca_jax.env alfred-scenes --root ALFRED_ROOT --out DIR`; training and evaluation "
+                           "do this with data.source=alfred_grounded)")
+        try:
+            floor = self.grounded_scenes.get(num)
+            scene, pose = gs.initial_state(floor, traj, "traj_data")
+            task = Task.from_traj(traj) if "task_type" in traj else None
+        except (SceneError, TaskError, FileNotFoundError, KeyError, TypeError, ValueError) as e:
+            raise EnvError(f"traj_data (FloorPlan{num}, grounded): {e}") from None
+        pose = _checked_pose(scene, pose, "traj_data.scene.init_action")
         plan = traj.get("plan", {})
         high = plan.get("high_pddl", []) if isinstance(plan, dict) else []
         return self.reset_scene(scene, pose, task=task, high_pddl=high)
@@ -292,6 +322,17 @@ class Env:
                                  min_reach_distance=self.min_reach_distance)
 
 
+def is_grounded(traj: dict) -> bool:
+    """Does this trajectory run on an ALFRED-grounded floor plan (its `sim.grounded` says so)?"""
+    sim = traj.get("sim") if isinstance(traj, dict) else None
+    return isinstance(sim, dict) and isinstance(sim.get("grounded"), dict)
+
+
+def _floor_plans(scenes) -> "gs.FloorPlans | None":
+    """`grounded_scenes` as a FloorPlans (or None)."""
+    return scenes if scenes is None or isinstance(scenes, gs.FloorPlans) else gs.FloorPlans(scenes)
+
+
 def _checked_pose(scene: Scene, pose: AgentPose, where: str) -> AgentPose:
     """`pose` snapped to the grid, as `reset` reads an init_action, or EnvError for a pose the
     agent cannot take (every action afterwards assumes ALFRED's yaws and horizons)."""
@@ -341,4 +382,4 @@ def iter_trajectory_frames(traj: dict, frame_size: int = alfred_spec.FRAME_SIZE,
         yield obs
 
 
-__all__ = ["Env", "EnvError", "Observation", "StepInfo", "iter_trajectory_frames", "ReplayError"]
+__all__ = ["Env", "EnvError", "Observation", "StepInfo", "iter_trajectory_frames", "ReplayError", "is_grounded"]

@@ -98,15 +98,18 @@ def reset_grounded(env: Env, floor: "gs.Scene", traj: dict, where: str = "traj_d
     return env.reset_scene(scene, pose, task=task, high_pddl=traj.get("plan", {}).get("high_pddl", []))
 
 
-def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "traj_data") -> dict:
+def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "traj_data", *,
+                      masks: dict | None = None) -> dict:
     """Replay one ALFRED expert trajectory; {success, met, total, category, failure, interactions,
-    mask_agree} where `mask_agree` counts interactions whose own ALFRED RLE mask picks the same
-    object in the rebuilt frame (a measure of how close the geometry is, not needed to succeed)."""
+    mask_agree, clean} where `clean` says no step failed and `mask_agree` counts interactions whose
+    own ALFRED RLE mask picks the same object in the rebuilt frame (a measure of how close the
+    geometry is, not needed to succeed).
+    `masks`, a dict, receives {low action index: the target's (H, W) mask in the rebuilt frame}."""
     try:
         reset_grounded(env, floor, traj, where)
     except (SceneError, TaskError, ValueError) as e:
         return {"success": False, "met": 0, "total": 0, "category": "reset refused", "failure": str(e),
-                "interactions": 0, "mask_agree": 0}
+                "interactions": 0, "mask_agree": 0, "clean": False}
     failure, category, n_inter, agree = "", "", 0, 0
     for k, low in enumerate(traj["plan"]["low_actions"]):
         action = low["discrete_action"]["action"]
@@ -125,6 +128,8 @@ def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "tra
             if not mask.any():
                 ok, err = False, _why_unseen(env, target)
             else:
+                if masks is not None:
+                    masks[k] = mask
                 _, info = env.step(action, mask)
                 ok, err = info.success, info.error
                 if ok and info.object_id != target:
@@ -137,7 +142,8 @@ def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "tra
     if not success and not category:
         category, failure = "goal not met after a clean replay", f"{met}/{total} goal conditions"
     return {"success": success, "met": met, "total": total, "category": "" if success else category,
-            "failure": "" if success else failure, "interactions": n_inter, "mask_agree": agree}
+            "failure": "" if success else failure, "interactions": n_inter, "mask_agree": agree,
+            "clean": not failure}
 
 
 def _why_unseen(env: Env, target: str) -> str:

@@ -130,7 +130,8 @@ def _setup_worker(spec: dict) -> None:
     _WORKER.clear()
     _WORKER["spec"] = spec
     _WORKER["cfg"] = cfg
-    _WORKER["envs"] = [make_env(frame_size=cfg.env.frame_size) for _ in range(cfg.eval.batch_episodes)]
+    kwargs = spec.get("env_kwargs") or {}
+    _WORKER["envs"] = [make_env(frame_size=cfg.env.frame_size, **kwargs) for _ in range(cfg.eval.batch_episodes)]
     _WORKER["agents"] = {}
 
 
@@ -408,7 +409,8 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
             pending += _chunks(todo, cfg.eval.batch_episodes)
     spec = {"cfg": to_dict(cfg), "agent": agent, "run_dir": str(run_dir) if run_dir else None,
             "which": which, "data_root": str(data_root), "out_dir": str(out_dir),
-            "video_keys": video_keys, "video_format": video_format, "env_factory": env_factory}
+            "video_keys": video_keys, "video_format": video_format, "env_factory": env_factory,
+            "env_kwargs": env_kwargs(cfg, data_root)}
 
     if pending:
         _preflight(spec, pending[0][0])
@@ -450,21 +452,34 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
     return results
 
 
+def env_kwargs(cfg: Config, data_root) -> dict:
+    """What the env factory gets besides frame_size: the grounded source's rebuilt floor plans
+    (`<data root>/scenes`), where ALFRED's trajectories start from their own initial state."""
+    if cfg.data.source != "alfred_grounded":
+        return {}
+    from moca_jax.env.grounded_data import scenes_dir
+
+    return {"grounded_scenes": str(scenes_dir(data_root))}
+
+
 def _preflight(spec: dict, item: WorkItem) -> None:
     """Set up the first pending episode here, so that data the simulator cannot run (e.g.
-    ALFRED's own scenes, which need AI2-THOR) is one clear error, not a table of failures."""
+    ALFRED's own scenes without their rebuilt floor plans) is one clear error, not a table of
+    failures."""
     import importlib
 
     module, _, name = spec["env_factory"].partition(":")
-    env = getattr(importlib.import_module(module), name)(frame_size=from_dict(spec["cfg"]).env.frame_size)
+    env = getattr(importlib.import_module(module), name)(frame_size=from_dict(spec["cfg"]).env.frame_size,
+                                                         **(spec.get("env_kwargs") or {}))
     path = Path(spec["data_root"]) / item.split / item.task
     traj = load_traj(spec["data_root"], item.split, item.task)
     try:
         env.reset(traj)
     except Exception as exc:  # noqa: BLE001
         raise EvalError(f"{path}: the simulator cannot set up this episode ({type(exc).__name__}: {exc}); "
-                        "evaluation needs trajectories the simulator generated "
-                        "(python -m moca_jax.env generate)") from exc
+                        "evaluation needs trajectories the simulator generated (python -m moca_jax.env "
+                        "generate) or ALFRED's on their rebuilt floor plans (a data root prepared with "
+                        "data.source=alfred_grounded, which holds them in <data root>/scenes)") from exc
 
 
 def _run_tagged(arg):

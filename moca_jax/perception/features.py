@@ -38,7 +38,7 @@ from moca_jax.data import schema
 from moca_jax.data.augment import augment_frames
 from moca_jax.data.features import RAW_IMAGES_KEY, FeatureError, FeatureStore
 from moca_jax.perception.encoder import FrozenEncoder, config_encoder, resize_frames
-from moca_jax.perception.frames import Frame, raw_image_frames, replay
+from moca_jax.perception.frames import Frame, config_frame_source, raw_image_frames, replay
 from moca_jax.util import file_digest, progress_bar
 
 
@@ -117,6 +117,8 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
                            "and an encoder of RGB frames (perception.mode=resnet)")
     if frame_source is None and cfg.data.source == "alfred":
         frame_source = _no_frames
+    if frame_source is None and not raw_images:
+        frame_source = config_frame_source(cfg, root)  # ALFRED-grounded: rendered on the rebuilt floor plans
     source = frame_source or replay
     pcfg = cfg.perception
     key = feature_key(encoder, pcfg)

@@ -66,6 +66,33 @@ def replay(traj: dict, frame_size: int) -> list[Frame]:
     return [as_frame(o) for o in iter_trajectory_frames(traj, frame_size)]
 
 
+def grounded_replay(scenes_dir: str | os.PathLike) -> Callable[[dict, int], list[Frame]]:
+    """`replay` for ALFRED's trajectories on their rebuilt floor plans (`data.source=alfred_grounded`):
+    the floor plans of `scenes_dir` are read once, each call renders one trajectory's T+1 frames."""
+    try:
+        from moca_jax.env import Env, iter_trajectory_frames
+        from moca_jax.env.scene.grounded import FloorPlans
+    except ImportError as e:
+        raise RuntimeError(f"the simulator (moca_jax.env) is not available: {e}") from None
+    floors = FloorPlans(scenes_dir)
+
+    def source(traj: dict, frame_size: int) -> list[Frame]:
+        env = Env(frame_size, grounded_scenes=floors)  # one per call: the callers' threads share none
+        return [as_frame(o) for o in iter_trajectory_frames(traj, frame_size, env=env)]
+
+    return source
+
+
+def config_frame_source(cfg, root: str | os.PathLike | None = None) -> Callable[[dict, int], list[Frame]] | None:
+    """The frames of the config's data source when they are not the simulator's own: the grounded
+    source's rebuilt floor plans (None: `replay`, or no frames for ALFRED's features)."""
+    if cfg.data.source == "alfred_grounded":
+        from moca_jax.env.grounded_data import scenes_dir
+
+        return grounded_replay(scenes_dir(root or cfg.data.root))
+    return None
+
+
 # ----------------------------------------------------------------------------------------------
 # ALFRED's raw images (the full release: <traj>/raw_images/000000000.jpg, ...)
 

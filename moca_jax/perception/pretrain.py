@@ -33,7 +33,7 @@ import flax.linen as nn
 
 from moca_jax.alfred_spec import CLASSES
 from moca_jax.perception.convert import WeightsError, save_variables
-from moca_jax.perception.frames import Frame, class_map, interaction_frames, sample_frames
+from moca_jax.perception.frames import Frame, class_map, config_frame_source, interaction_frames, sample_frames
 from moca_jax.perception.resnet import ResNet18, init_variables, normalize, output_grid
 from moca_jax.perception.segmenter import (Segmenter, calibrate_background_bias, evaluate_detections,
                                            evaluate_interactions, save_segmenter, train_segmenter)
@@ -53,6 +53,7 @@ UNSEEN_SPLIT = "valid_unseen"
 def collect(cfg, split: str, max_frames: int, *, frame_source=None, progress: bool = True) -> list[Frame]:
     """Frames with instances from a split of `cfg.data.root` (kept at frame size)."""
     root = Path(cfg.data.root)
+    frame_source = frame_source or config_frame_source(cfg)
     if cfg.data.source != "sim" and frame_source is None:
         raise WeightsError(f"data.source={cfg.data.source!r}: the default perception weights are learned from "
                            "simulator frames; set perception.encoder_weights (e.g. a converted torchvision "

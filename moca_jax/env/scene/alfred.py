@@ -100,7 +100,8 @@ def scene_from_alfred(scene_dict: dict, where: str = "scene") -> Scene:
         raise SceneError(f"{where}.object_poses: none of its {len(names)} objects (e.g. {names[0]!r}) exist in "
                          f"the simulator's {scene.floor_plan} with random_seed {seed}; this scene dict was not "
                          f"written by this simulator (ALFRED's own trajectories run on the rebuilt floor plans: "
-                         f"moca_jax.env.grounded.reset_grounded, `python -m moca_jax.env alfred-replay`)")
+                         f"Env(grounded_scenes=DIR) with DIR from `python -m moca_jax.env alfred-scenes`; "
+                         f"training and evaluation with data.source=alfred_grounded)")
     listed = set()
     moved = []
     for k, p in enumerate(poses):

@@ -551,6 +551,11 @@ def collect_evidence(root, splits: Iterable[str], scene_nums: Iterable[int] | No
     out: dict[int, FloorPlanEvidence] = {}
     for split in splits:
         for path in iter_split_files(root, split):
+            named = scene_num_of_task(path.parent.parent.name)
+            if wanted is not None and named is not None and named not in wanted:
+                if progress is not None:
+                    progress.update(1)
+                continue  # its folder names another floor plan: not read
             traj = read_traj(path)
             num = (traj.get("scene") or {}).get("scene_num")
             if not isinstance(num, int):
@@ -601,6 +606,39 @@ def load_floor_plan(out_dir, scene_num: int) -> Scene:
     return scene_from_json(json.loads(path.read_text()), str(path))
 
 
-__all__ = ["FloorPlanEvidence", "build_floor_plan", "collect_evidence", "fit_fixture", "initial_state",
+class FloorPlans:
+    """Rebuilt floor plans by number: from a folder of FloorPlan<n>.json (read once each, when
+    first asked for) or a {scene_num: Scene} mapping. `get(n)` never hands out a Scene to change:
+    `initial_state` copies it."""
+
+    def __init__(self, source):
+        if isinstance(source, dict):
+            self.folder, self._cache = None, {int(k): v for k, v in source.items()}
+        else:
+            self.folder, self._cache = Path(source), {}
+
+    def get(self, scene_num) -> Scene:
+        if not isinstance(scene_num, int):
+            raise SceneError(f"scene.scene_num: expected an int, got {scene_num!r}")
+        floor = self._cache.get(scene_num)
+        if floor is None:
+            if self.folder is None:
+                raise SceneError(f"FloorPlan{scene_num}: not among the rebuilt floor plans given "
+                                 f"({', '.join(map(str, sorted(self._cache))) or 'none'})")
+            floor = self._cache[scene_num] = load_floor_plan(self.folder, scene_num)
+        return floor
+
+    def __repr__(self) -> str:
+        return f"FloorPlans({str(self.folder) if self.folder else sorted(self._cache)})"
+
+
+def scene_num_of_task(task_dir: str) -> int | None:
+    """The floor plan a task folder names (ALFRED's `<type>-<object>-<mrecep>-<parent>-<scene_num>`)."""
+    tail = str(task_dir).rsplit("-", 1)[-1]
+    return int(tail) if tail.isdigit() else None
+
+
+__all__ = ["FloorPlanEvidence", "FloorPlans", "scene_num_of_task",
+           "build_floor_plan", "collect_evidence", "fit_fixture", "initial_state",
            "interaction_target", "iter_split_files", "load_floor_plan", "parse_object_id", "read_traj",
            "replay_poses", "scene_file", "scene_from_json", "scene_to_json", "splits_for", "AGENT_RADIUS"]
