@@ -58,3 +58,38 @@ def alfred_full_root(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def alfred_splits_file(alfred_valid_root) -> Path:
     return alfred_valid_root.parent / "splits" / "oct21.json"
+
+
+def _link_trajectories(src: Path, split: str, task_dirs, dest: Path, as_split: str) -> None:
+    for d in task_dirs:
+        out = dest / as_split / d.parent.name / d.name
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "traj_data.json").symlink_to(src / split / d.parent.name / d.name / "traj_data.json")
+
+
+@pytest.fixture(scope="session")
+def alfred_mini_root(alfred_valid_root, tmp_path_factory) -> Path:
+    """A small ALFRED json_2.1.0 folder of real trajectories for the grounded source: train = the 5
+    of FloorPlan207 (valid_seen's, all replaying on their rebuilt floor plan), valid_seen = the 9
+    of FloorPlan16, valid_unseen = 3 of FloorPlan424 plus a copy of the first whose pickup target
+    was taken out of its object_poses (its replay fails: 'target not in scene')."""
+    import json
+
+    dest = tmp_path_factory.mktemp("alfred_mini") / "json_2.1.0"
+
+    def trials(split: str, scene_num: int):
+        return sorted((alfred_valid_root / split).glob(f"*-{scene_num}/trial_*"))
+
+    _link_trajectories(alfred_valid_root, "valid_seen", trials("valid_seen", 207), dest, "train")
+    _link_trajectories(alfred_valid_root, "valid_seen", trials("valid_seen", 16), dest, "valid_seen")
+    unseen = trials("valid_unseen", 424)[:3]
+    _link_trajectories(alfred_valid_root, "valid_unseen", unseen, dest, "valid_unseen")
+    traj = json.loads((unseen[0] / "traj_data.json").read_text())
+    target = next(low["api_action"]["objectId"] for low in traj["plan"]["low_actions"]
+                  if low["api_action"]["action"] == "PickupObject").split("|")[0]
+    traj["scene"]["object_poses"] = [p for p in traj["scene"]["object_poses"]
+                                     if p["objectName"].rsplit("_", 1)[0] != target]
+    broken = dest / "valid_unseen" / unseen[0].parent.name / "trial_T00000000_000000_000000"
+    broken.mkdir(parents=True)
+    (broken / "traj_data.json").write_text(json.dumps(traj))
+    return dest

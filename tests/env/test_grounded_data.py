@@ -1,0 +1,75 @@
+"""The alfred_grounded source's generation stage (moca_jax/env/grounded_data.py) and the Env's reset
+on ALFRED's own trajectories, on real ALFRED files (../shared/alfred; skipped without the archive)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from moca_jax.alfred_spec import has_interaction
+from moca_jax.data import schema
+from moca_jax.env import Env, EnvError, iter_trajectory_frames
+from moca_jax.env.grounded_data import GroundingError, prepare_grounded_root, scenes_dir
+from moca_jax.env.scene import grounded as gs
+from moca_jax.env.trajectory import rle_decode
+
+
+@pytest.fixture(scope="module")
+def grounded(alfred_mini_root, tmp_path_factory):
+    out = tmp_path_factory.mktemp("grounded")
+    report = prepare_grounded_root(alfred_mini_root, out, {"train": 0, "valid_seen": 2, "valid_unseen": 0},
+                                   progress=False)
+    return out, report
+
+
+def test_kept_and_dropped_trajectories_are_counted_by_category(grounded, alfred_mini_root):
+    out, report = grounded
+    s = report["splits"]
+    assert (s["train"]["chosen"], s["train"]["kept"], s["train"]["annotations"]) == (5, 5, 15)
+    assert (s["valid_seen"]["chosen"], s["valid_seen"]["kept"]) == (2, 2)  # 2 of the 9 asked for
+    assert (s["valid_unseen"]["chosen"], s["valid_unseen"]["kept"]) == (4, 3)
+    assert s["valid_unseen"]["dropped_by_category"] == {"target not in scene": 1}
+    splits = json.loads((out / "splits.json").read_text())
+    assert {k: len(v) for k, v in splits.items()} == {k: v["annotations"] for k, v in s.items()}
+    assert not any(e["task"].endswith("trial_T00000000_000000_000000") for e in splits["valid_unseen"])
+    assert sorted(p.name for p in scenes_dir(out).glob("FloorPlan*.json")) == [
+        "FloorPlan16.json", "FloorPlan207.json", "FloorPlan424.json"]
+    # a rerun replays nothing; a larger count replays only the new ones
+    again = prepare_grounded_root(alfred_mini_root, out, {"train": 0, "valid_seen": 2, "valid_unseen": 0},
+                                  progress=False)
+    assert again["replayed_now"] == 0 and again["splits"] == s
+
+
+def test_grounded_trajectories_reset_and_replay_on_their_floor_plans(grounded):
+    out, _ = grounded
+    entry = json.loads((out / "splits.json").read_text())["valid_seen"][0]
+    traj = schema.load_traj(out / "valid_seen" / entry["task"] / "traj_data.json")
+    assert traj["sim"]["grounded"]["floor_plan"] == 16 and traj["sim"]["frame_size"] == 300
+    with pytest.raises(EnvError, match="grounded_scenes=DIR.*data.source=alfred_grounded"):
+        Env(300).reset(traj)  # no floor plans given: one clear error
+    env = Env(300, grounded_scenes=scenes_dir(out))
+    frames = list(iter_trajectory_frames(traj, 300, env=env))  # every step succeeds with the stored masks
+    assert len(frames) == len(traj["plan"]["low_actions"]) + 1 and env.goal_satisfied()
+    # the stored masks are the target's pixels in the rebuilt frames
+    obs = env.reset(traj)
+    low = traj["plan"]["low_actions"]
+    k = next(i for i, a in enumerate(low) if has_interaction(a["discrete_action"]["action"]))
+    for a in low[:k]:
+        obs, _ = env.step(a["discrete_action"]["action"])
+    assert np.array_equal(rle_decode(low[k]["discrete_action"]["args"]["mask"], 300),
+                          obs.mask_of(gs.interaction_target(low[k])))
+    missing = Env(300, grounded_scenes=out / "nowhere")
+    with pytest.raises(EnvError, match="FloorPlan16.*no grounded scene"):
+        missing.reset(traj)
+
+
+def test_bad_requests_are_one_clear_error(alfred_mini_root, tmp_path):
+    with pytest.raises(GroundingError, match="data.alfred_root"):
+        prepare_grounded_root(tmp_path / "absent", tmp_path / "out", {"train": 1}, progress=False)
+    with pytest.raises(GroundingError, match="test splits"):
+        prepare_grounded_root(alfred_mini_root, tmp_path / "out", {"tests_seen": 1}, progress=False)
+    with pytest.raises(GroundingError, match="count >= 0"):
+        prepare_grounded_root(alfred_mini_root, tmp_path / "out", {"train": -1}, progress=False)
+    assert not (tmp_path / "out").exists()
