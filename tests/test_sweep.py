@@ -21,6 +21,8 @@ import pytest
 from moca_jax import sweep
 from moca_jax.sweep import eval_hash, execution, train_hash
 from moca_jax.sweep.__main__ import main as sweep_main
+from moca_jax.sweep.reports import claim_rows
+from moca_jax.sweep.stats import difference_interval, proportion_difference_interval
 from moca_jax.config import load_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -50,6 +52,41 @@ def test_mean_interval():
     assert ci == pytest.approx(4.302653 * 10.0 / math.sqrt(3), rel=1e-6)
     assert sweep.mean_interval([7.5]) == (7.5, None)  # one seed: just the value
     assert sweep.mean_interval([3.0, 3.0])[1] == 0.0
+
+
+def test_difference_intervals():
+    # Welch: both variances 100/3 per mean, so df = 4 and the half-width is t(0.975, 4) sqrt(200/3).
+    diff, half = difference_interval([10.0, 20.0, 30.0], [0.0, 10.0, 20.0])
+    assert diff == 10.0 and half == pytest.approx(2.776445 * math.sqrt(200 / 3), rel=1e-5)
+    assert difference_interval([7.5], [2.5, 3.5]) == (4.5, None)
+    # Agresti-Caffo: 30/100 against 10/100 -> 31/102 and 11/102.
+    diff, half = proportion_difference_interval(30, 100, 10, 100)
+    assert diff == pytest.approx(0.2) and half == pytest.approx(0.10766, abs=1e-4)
+    assert proportion_difference_interval(0, 120, 0, 120)[1] > 0  # sound at 0 %
+    with pytest.raises(ValueError):
+        proportion_difference_interval(5, 4, 0, 10)
+
+
+def _claim_row(key, seen_rates, episodes=100):
+    runs = [{"results": {"valid_seen": {"all": {"success_rate": r, "episodes": episodes}}}} for r in seen_rates]
+    values = [100.0 * r for r in seen_rates]
+    return {"key": key, "label": f"({key})", "runs": runs,
+            "paper": {"valid_seen": {"success_rate": (20.0, 10.0) if key == "a" else (10.0, 5.0)}},
+            "summary": {"valid_seen": {"success_rate": {"values": values, "n": len(values)}}}}
+
+
+def test_claims_are_checked_over_seeds_or_else_episodes():
+    preset = sweep.Preset("t", "t", (), claims=(("a", "b"), ("a", "c"), ("a", "d"), ("a", "z")))
+    rows = [_claim_row("a", [0.30, 0.32, 0.31]), _claim_row("b", [0.10, 0.12, 0.11]),
+            _claim_row("c", [0.25, 0.40, 0.31]), _claim_row("d", [0.60])]
+    by_claim = {r["claim"]: r for r in claim_rows(preset, rows, ("valid_seen",))}
+    assert by_claim["(a) > (b)"]["verdict"] == "holds" and by_claim["(a) > (b)"]["paper"] == "+10.00"
+    assert by_claim["(a) > (b)"]["interval"] == "seeds (3 / 3)"
+    assert by_claim["(a) > (c)"]["verdict"] == "cannot be separated"
+    # one seed on one side: the episodes pooled over seeds (93/300 against 60/100)
+    assert by_claim["(a) > (d)"]["verdict"] == "reversed"
+    assert by_claim["(a) > (d)"]["interval"] == "episodes (300 / 100)"
+    assert by_claim["(a) > z"]["verdict"] == "not run yet"
 
 
 # ----------------------------------------------------------------------------------------------

@@ -25,6 +25,9 @@ class Preset:
     name: str
     title: str  # which table of the paper
     rows: tuple[Row, ...]
+    # The paper's claims that this table supports, as (better row, worse row) keys: each is
+    # checked against the sweep's own intervals (reports.claim_rows).
+    claims: tuple[tuple[str, str], ...] = ()
 
 
 def _paper(seen_sr, seen_gc, unseen_sr, unseen_gc) -> dict:
@@ -54,7 +57,7 @@ TABLE3 = Preset("table3", "Table 3: ablation of FPP / OCL / DF / DA", (
     _table3_row("f", False, True, False, False, _paper((11.71, 5.42), (20.06, 11.21), (1.83, 0.82), (11.04, 6.23))),
     _table3_row("g", True, False, True, False, _paper((3.90, 2.40), (11.00, 7.20), (0.50, 0.30), (7.80, 4.40))),
     _table3_row("h", False, False, True, False, _paper((3.30, 1.70), (10.20, 6.10), (0.40, 0.20), (8.00, 4.00))),
-))
+), claims=(("a", "b"), ("c", "d"), ("a", "c"), ("c", "e"), ("c", "g")))
 
 # Table 4: evaluation-only ablations of the full model (one training serves all three rows).
 IA_OE = Preset("ia_oe", "Table 4: instance association and obstruction evasion", (
@@ -63,7 +66,7 @@ IA_OE = Preset("ia_oe", "Table 4: instance association and obstruction evasion",
         _paper((23.66, 17.47), (32.48, 25.18), (5.12, 3.04), (15.85, 10.32))),
     Row("no_oe", "-- w/o O.E.", ("eval.oe=off",),
         _paper((20.00, 15.08), (28.26, 22.67), (3.53, 2.38), (14.25, 10.53))),
-))
+), claims=(("full", "no_ia"), ("full", "no_oe")))
 
 # Table 1's input ablations (validation columns).
 INPUTS = Preset("inputs", "Table 1: input ablations", (
@@ -76,7 +79,7 @@ INPUTS = Preset("inputs", "Table 1: input ablations", (
         _paper((3.90, 2.59), (11.43, 8.65), (0.49, 0.12), (8.40, 4.66))),
     Row("instr_only", "Instructions-Only", ("model.ipm_lang=instr",),
         _paper((5.98, 4.52), (14.56, 11.16), (0.49, 0.27), (7.97, 5.09))),
-))
+), claims=(("full", "no_lang"), ("full", "no_vision"), ("full", "goal_only"), ("full", "instr_only")))
 
 
 def _stream_row(key, ipm, apm, paper) -> Row:

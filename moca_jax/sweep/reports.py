@@ -9,7 +9,7 @@ from typing import Any
 
 from moca_jax.sweep.planning import EVAL_DONE, EVAL_RESULTS, TRAIN_DONE, Unit
 from moca_jax.sweep.presets import METRICS, Preset
-from moca_jax.sweep.stats import mean_interval
+from moca_jax.sweep.stats import difference_interval, mean_interval, proportion_difference_interval
 from moca_jax.util import format_table
 
 
@@ -149,6 +149,50 @@ def table_rows(summary_rows: list[dict], splits: tuple[str, ...]) -> list[dict]:
     return out
 
 
+def _successes(row: dict, split: str) -> tuple[int, int]:
+    """(successful episodes, episodes) of a row's finished runs on `split`, pooled over seeds."""
+    k = n = 0
+    for run in row["runs"]:
+        res = (run["results"] or {}).get(split, {}).get("all")
+        if res and res.get("episodes"):
+            k += round(float(res["success_rate"]) * res["episodes"])
+            n += int(res["episodes"])
+    return k, n
+
+
+def claim_rows(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...]) -> list[dict]:
+    """Each of the paper's claims "x > y" (Task SR) per split: our difference with its 95 %
+    interval and the verdict: it holds (the interval lies above 0), it is reversed (below 0), or
+    the rows cannot be separated. Over seeds (Welch) where both rows have 2 or more, otherwise
+    over the episodes pooled across seeds (evaluation noise only: says so in the `interval` column)."""
+    by_key = {r["key"]: r for r in summary_rows}
+    out = []
+    for better, worse in preset.claims:
+        x, y = by_key.get(better), by_key.get(worse)
+        for split in splits:
+            line = {"claim": f"{x['label'] if x else better} > {y['label'] if y else worse}",
+                    "split": split_label(split)}
+            px = x and x["paper"].get(split, {}).get("success_rate")
+            py = y and y["paper"].get(split, {}).get("success_rate")
+            line["paper"] = f"{px[0] - py[0]:+.2f}" if px and py else "-"
+            sx = x and x["summary"].get(split, {}).get("success_rate")
+            sy = y and y["summary"].get(split, {}).get("success_rate")
+            if not sx or not sy:
+                out.append({**line, "ours": "-", "interval": "-", "verdict": "not run yet"})
+                continue
+            diff, half = difference_interval(sx["values"], sy["values"])
+            interval = f"seeds ({sx['n']} / {sy['n']})"
+            if half is None:
+                (k1, n1), (k2, n2) = _successes(x, split), _successes(y, split)
+                diff, half = proportion_difference_interval(k1, n1, k2, n2)
+                diff, half = 100.0 * diff, 100.0 * half
+                interval = f"episodes ({n1} / {n2})"
+            verdict = ("holds" if diff - half > 0 else "reversed" if diff + half < 0
+                       else "cannot be separated")
+            out.append({**line, "ours": f"{diff:+.2f} ± {half:.2f}", "interval": interval, "verdict": verdict})
+    return out
+
+
 def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], meta: dict) -> str:
     lines = [f"# {preset.title}", "",
              f"- config: `{meta['config']}`" + (f", overrides `{' '.join(meta['overrides'])}`"
@@ -161,6 +205,9 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
               f"- wall time of this invocation: {meta['wall_s']:.0f} s; computed runs: "
               f"{meta['computed']}, cached: {meta['cached']}"), "",
              format_table(table_rows(summary_rows, splits)), ""]
+    if preset.claims:
+        lines += ["## The paper's claims, checked (Task SR difference in points, 95 % interval)", "",
+                  format_table(claim_rows(preset, summary_rows, splits)), ""]
     times = []
     for r in summary_rows:
         for run in r["runs"]:

@@ -1,9 +1,11 @@
 """Mean and the half-width of the two-sided Student-t interval over seeds, in pure Python
-(Student's t CDF through the regularised incomplete beta function; its quantile by bisection)."""
+(Student's t CDF through the regularised incomplete beta function; its quantile by bisection),
+and intervals for the difference of two rows: over seeds (Welch) or over episodes."""
 
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
 
 
 def _betacf(a: float, b: float, x: float) -> float:
@@ -82,3 +84,32 @@ def mean_interval(values: list[float], confidence: float = 0.95) -> tuple[float,
     sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
     return mean, student_t_ppf(0.5 + confidence / 2.0, n - 1) * sd / math.sqrt(n)
 
+
+
+def difference_interval(xs: list[float], ys: list[float],
+                        confidence: float = 0.95) -> tuple[float, float | None]:
+    """(mean(xs) - mean(ys), half-width of Welch's two-sided t-interval); half-width None unless
+    both have 2 or more values."""
+    if not xs or not ys:
+        raise ValueError("difference_interval needs values on both sides")
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    if len(xs) < 2 or len(ys) < 2:
+        return mx - my, None
+    vx = sum((v - mx) ** 2 for v in xs) / (len(xs) - 1) / len(xs)
+    vy = sum((v - my) ** 2 for v in ys) / (len(ys) - 1) / len(ys)
+    if vx + vy == 0.0:
+        return mx - my, 0.0
+    df = (vx + vy) ** 2 / (vx ** 2 / (len(xs) - 1) + vy ** 2 / (len(ys) - 1))
+    return mx - my, student_t_ppf(0.5 + confidence / 2.0, max(1, math.floor(df))) * math.sqrt(vx + vy)
+
+
+def proportion_difference_interval(k1: int, n1: int, k2: int, n2: int,
+                                   confidence: float = 0.95) -> tuple[float, float]:
+    """(k1/n1 - k2/n2, half-width) of the Agresti-Caffo interval for a difference of two success
+    rates (one success and one failure added to each side, so it stays sound at 0 % and 100 %).
+    It counts only the episodes' sampling noise, not the training seed's."""
+    if n1 <= 0 or n2 <= 0 or not (0 <= k1 <= n1 and 0 <= k2 <= n2):
+        raise ValueError(f"proportion_difference_interval needs 0 <= k <= n, n > 0; got {k1}/{n1}, {k2}/{n2}")
+    p1, p2 = (k1 + 1) / (n1 + 2), (k2 + 1) / (n2 + 2)
+    z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
+    return k1 / n1 - k2 / n2, z * math.sqrt(p1 * (1 - p1) / (n1 + 2) + p2 * (1 - p2) / (n2 + 2))
