@@ -38,8 +38,8 @@ class DataConfig:
     # the rebuilt floor plans; the kept ones, their scenes and features are written under `root`.
     source: str = "sim"
     # data.source='alfred_grounded': ALFRED's json_2.1.0 folder (<alfred_root>/<split>/<task>/<trial>/
-    # traj_data.json), read only; and how many of each split's trajectories to replay (0 = all),
-    # chosen in a fixed pseudo-random order (moca_jax/env/grounded_data.py).
+    # traj_data.json), read only; and how many of each split's trajectories to replay (0 or a split
+    # left out = all), chosen in a fixed pseudo-random order (moca_jax/env/grounded_data.py).
     alfred_root: str = ""
     alfred_trajectories: dict[str, int] = field(
         default_factory=lambda: {"train": 0, "valid_seen": 0, "valid_unseen": 0}

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from moca_jax import alfred_spec as spec
-from moca_jax.env.env import iter_trajectory_frames
+from moca_jax.env.env import Env, is_grounded, iter_trajectory_frames
 from moca_jax.env.trajectory import rle_decode
 from moca_jax.util import atomic_path
 
@@ -126,8 +126,10 @@ def _caption(width: int, lines: list[tuple[str, tuple[int, int, int]]], scale: f
     return panel
 
 
-def episode_frames(traj: dict, frame_size: int = spec.FRAME_SIZE, annotation: int = 0) -> list[np.ndarray]:
-    """The annotated frames of an episode (T+1 of them), re-rendered from the trajectory."""
+def episode_frames(traj: dict, frame_size: int = spec.FRAME_SIZE, annotation: int = 0, *,
+                   env: Env | None = None) -> list[np.ndarray]:
+    """The annotated frames of an episode (T+1 of them), re-rendered from the trajectory (by `env`:
+    one with `grounded_scenes` for ALFRED's trajectories)."""
     anns = traj["turk_annotations"]["anns"]
     if not 0 <= annotation < len(anns):
         raise ValueError(f"annotation {annotation} out of range: the trajectory has {len(anns)}")
@@ -136,7 +138,7 @@ def episode_frames(traj: dict, frame_size: int = spec.FRAME_SIZE, annotation: in
     mask_size = int(traj.get("sim", {}).get("frame_size", spec.FRAME_SIZE))
     scale = 0.4 * frame_size / 300
     rendered = []
-    for t, obs in enumerate(iter_trajectory_frames(traj, frame_size)):
+    for t, obs in enumerate(iter_trajectory_frames(traj, frame_size, env=env)):
         rgb = obs.rgb
         if t < len(low):
             la = low[t]
@@ -183,8 +185,11 @@ def write_episode(traj_path, out, *, frame_size: int = spec.FRAME_SIZE, annotati
     """Write the episode of a trajectory folder (or traj_data.json) to `out` (.gif or .mp4)."""
     if Path(out).suffix.lower() not in VIDEO_SUFFIXES:
         raise ValueError(f"{str(out)!r}: expected a {' or '.join(VIDEO_SUFFIXES)} file")
-    _, traj = load_traj_path(traj_path)
-    frames = episode_frames(traj, frame_size, annotation)
+    path, traj = load_traj_path(traj_path)
+    env = None
+    if is_grounded(traj):  # ALFRED's, in a grounded data root: <root>/<split>/<task>/<trial>/traj_data.json
+        env = Env(frame_size, grounded_scenes=path.resolve().parents[3] / "scenes")
+    frames = episode_frames(traj, frame_size, annotation, env=env)
     if png_dir is not None:
         png_dir = Path(png_dir)
         png_dir.mkdir(parents=True, exist_ok=True)

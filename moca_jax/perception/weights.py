@@ -41,6 +41,8 @@ def weights_key(cfg, fields: tuple[str, ...]) -> str:
     """Hash of the data the weights learn from and of the given perception fields."""
     d = to_dict(cfg)
     data = {k: d["data"][k] for k in ("root", "source", "sim_trajectories", "sim_seed", "train_split", "splits_file")}
+    if d["data"]["source"] == "alfred_grounded":  # its frames: which of ALFRED's trajectories (other keys unchanged)
+        data.update({k: d["data"][k] for k in ("alfred_root", "alfred_trajectories")})
     data["frame_size"] = d["env"]["frame_size"]
     sub = {"data": data, "perception": {k: d["perception"][k] for k in fields}}
     return hashlib.sha256(json.dumps(sub, sort_keys=True).encode()).hexdigest()[:12]

@@ -13,6 +13,7 @@ from moca_jax.data import schema
 from moca_jax.env import Env, EnvError, iter_trajectory_frames
 from moca_jax.env.grounded_data import GroundingError, prepare_grounded_root, scenes_dir
 from moca_jax.env.scene import grounded as gs
+from moca_jax.env.show import write_episode
 from moca_jax.env.trajectory import rle_decode
 
 
@@ -73,3 +74,10 @@ def test_bad_requests_are_one_clear_error(alfred_mini_root, tmp_path):
     with pytest.raises(GroundingError, match="count >= 0"):
         prepare_grounded_root(alfred_mini_root, tmp_path / "out", {"train": -1}, progress=False)
     assert not (tmp_path / "out").exists()
+
+
+def test_show_renders_a_grounded_episode(grounded, tmp_path):
+    out, _ = grounded
+    entry = json.loads((out / "splits.json").read_text())["train"][0]
+    gif = write_episode(out / "train" / entry["task"], tmp_path / "episode.gif")  # at the masks' own 300 px
+    assert gif.stat().st_size > 0
