@@ -9,6 +9,7 @@ Layers, each usable alone:
   tasks    Task, goal_conditions_met (ALFRED's counts), subgoal_satisfied
   env      Env (docs/contracts.md §2), iter_trajectory_frames
   grounded ALFRED's own trajectories on their rebuilt floor plans (alfred-scenes, alfred-replay)
+  grounded_data  ALFRED's splits as a dataset root on them (data.source=alfred_grounded)
 
 This package imports nothing of the project but `moca_jax.alfred_spec`.
 """
