@@ -219,12 +219,14 @@ def test_failed_row_is_reported_and_resumed(tmp_path, fakes, capsys):
     assert "simulated crash" in err
     table = (out / "table.md").read_text()
     assert "(error)" in table
+    assert len(list(cache.glob("*/" + execution.ERROR_FILE))) == 1
     (cache / "fail_fpp_false").unlink()
     rc, _, out = _run(tmp_path, "--preset", "table3", "--rows", "a,b")
     assert rc == 0
     names = logged_calls(cache, "train_calls.log")
     assert len(names) == 3 and names[1].split()[0] == names[2].split()[0]  # only the failed run (b) ran again
     assert "(error)" not in (out / "table.md").read_text()
+    assert not list(cache.glob("*/" + execution.ERROR_FILE))  # the stale traceback is gone
 
 
 def test_unknown_row_and_bad_override_are_one_clear_error(tmp_path, fakes, capsys):

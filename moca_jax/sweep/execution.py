@@ -139,6 +139,10 @@ def _lock_owner(path: Path) -> int:
     return pid if _alive(pid) else 0
 
 
+# A failed training's or evaluation's traceback, in its folder; removed once that piece succeeds.
+ERROR_FILE = "sweep_error.txt"
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -163,9 +167,11 @@ def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable,
             _write_json(first.run_dir / TRAIN_DONE, {"train_s": time.time() - t0, "finished": time.time(),
                                                      "seed": first.seed})
             first.keep()
+            # An earlier attempt's error, now out of date.
+            (first.run_dir / ERROR_FILE).unlink(missing_ok=True)
     except Exception as e:  # noqa: BLE001 -- reported in the table, the sweep goes on
         err = f"training failed: {type(e).__name__}: {e}"
-        write_text(first.run_dir / "sweep_error.txt", traceback.format_exc())
+        write_text(first.run_dir / ERROR_FILE, traceback.format_exc())
         return [{"train_key": u.train_key, "eval_key": u.eval_key, "error": err} for u in units]
     for u in units:
         if u.evaluated:
@@ -188,9 +194,10 @@ def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable,
             _write_json(u.eval_dir / EVAL_DONE, {"eval_s": time.time() - t0, "finished": time.time(),
                                                  "overrides": list(u.row.overrides)})
             u.keep()
+            (u.eval_dir / ERROR_FILE).unlink(missing_ok=True)
             records.append({"train_key": u.train_key, "eval_key": u.eval_key})
         except Exception as e:  # noqa: BLE001
-            write_text(u.eval_dir / "sweep_error.txt", traceback.format_exc())
+            write_text(u.eval_dir / ERROR_FILE, traceback.format_exc())
             records.append({"train_key": u.train_key, "eval_key": u.eval_key,
                             "error": f"evaluation failed: {type(e).__name__}: {e}"})
     return records
