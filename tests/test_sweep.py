@@ -288,7 +288,8 @@ def test_table_layout_and_values(tmp_path, fakes):
     mean, ci = sweep.mean_interval(expected)
     assert a["mean"] == pytest.approx(mean) and a["ci95"] == pytest.approx(ci)
 
-    lines = (out / "table.md").read_text().split("## Offline")[0].splitlines()
+    text = (out / "table.md").read_text()
+    lines = text.split("\n## ")[0].splitlines()  # the main table, before the claims and the rest
     header = next(line for line in lines if line.startswith("| #"))
     cols = [c.strip() for c in header.strip("|").split("|")]
     assert cols[:5] == ["#", "FPP", "OCL", "DF", "DA"]
@@ -306,6 +307,10 @@ def test_table_layout_and_values(tmp_path, fakes):
     assert data["rows"][7]["summary"]["valid_seen"]["offline_class_acc"]["mean"] == 25.0
     last = [c.strip() for c in body[7].strip("|").split("|")]
     assert last[1:5] == ["", "", "✓", ""] and last[10] == "0.40 (0.20)"
+    claims = text.split("## The paper's claims")[1].split("\n## ")[0]
+    verdicts = [line for line in claims.splitlines() if re.match(r"\| \([a-h]\) > \([a-h]\)", line)]
+    assert len(verdicts) == 2 * len(sweep.TABLE3.claims)  # each claim on both splits
+    assert all(re.search(r"holds|reversed|cannot be separated", line) for line in verdicts)
 
 
 def test_one_seed_prints_the_value_alone():
@@ -367,7 +372,7 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
         for split in ("valid_seen", "valid_unseen"):
             stat = row["summary"][split]["success_rate"]
             assert stat["n"] == 1 and 0.0 <= stat["mean"] <= 100.0
-    table = proc.stdout.split("## Offline")[0]
+    table = proc.stdout.split("\n## ")[0]
     assert sum(1 for line in table.splitlines() if re.match(r"\| \([a-h]\)", line)) == len(ran)
     # Each run's kept results: the small files only, never a checkpoint.
     kept = {p.name for p in (tmp_path / "keep").rglob("*") if p.is_file()}
