@@ -1,7 +1,8 @@
 """The ablation sweeps' base config: `configs/cpu.py` trained for 3 epochs instead of 6.
 
-Sized for the paper's Table 3 (8 rows x 3 seeds) in about 7 hours of a 2-core CPU (rows (a)-(f)
-of one seed: 103 minutes, measured on a shared machine; docs/results.md):
+Sized for the paper's Table 3 (8 rows x 3 seeds) in about 8.5 hours of a 2-core CPU (rows
+(a)-(f) of one seed: 103 minutes, measured on a shared machine; rows (g), (h) about 32 minutes
+each; docs/results.md):
 cpu.py's data (2,000 training trajectories, 120 episodes per validation split), model,
 privileged semantic perception, oracle instance masks and batches of similar lengths, with
 3 epochs (4,500 steps of batch 8 with DA; 2,250 without) at lr 1e-3 and the x0.1 step after

@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--preset", required=True, choices=list(PRESETS), help="which table")
     parser.add_argument("--config", default="configs/sweep.py",
                         help="base config file (default: %(default)s, sized for Table 3's 24 runs in about "
-                             "7 hours of a 2-core CPU; configs/quick.py is cheaper but completes too few "
+                             "8.5 hours of a 2-core CPU; configs/quick.py is cheaper but completes too few "
                              "tasks to tell the rows apart)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="dotted override applied to the base config before each row's own (repeatable)")
