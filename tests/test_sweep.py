@@ -68,7 +68,8 @@ def test_difference_intervals():
 
 
 def _claim_row(key, seen_rates, episodes=100):
-    runs = [{"results": {"valid_seen": {"all": {"success_rate": r, "episodes": episodes}}}} for r in seen_rates]
+    runs = [{"results": {"valid_seen": {"all": {"success_rate": r, "episodes": episodes,
+                                                "successes": round(r * episodes)}}}} for r in seen_rates]
     values = [100.0 * r for r in seen_rates]
     return {"key": key, "label": f"({key})", "runs": runs,
             "paper": {"valid_seen": {"success_rate": (20.0, 10.0) if key == "a" else (10.0, 5.0)}},
@@ -122,7 +123,7 @@ def fake_metrics(cfg):
     noise = 0.01 * (cfg.train.seed % 3)
     return {"success_rate": base + noise, "goal_condition_rate": base + 0.1 + noise,
             "plw_success_rate": (base + noise) / 2, "plw_goal_condition_rate": (base + 0.1 + noise) / 2,
-            "episodes": 4}
+            "episodes": 4, "successes": round(4 * (base + noise))}
 
 
 def fake_evaluate(cfg, run_dir, out_dir):

@@ -17,6 +17,7 @@ import numpy as np
 
 from moca_jax import alfred_spec as spec
 from moca_jax.env.env import Env, is_grounded, iter_trajectory_frames
+from moca_jax.env.grounded_data import scenes_dir
 from moca_jax.env.trajectory import rle_decode
 from moca_jax.util import atomic_path
 
@@ -188,7 +189,7 @@ def write_episode(traj_path, out, *, frame_size: int = spec.FRAME_SIZE, annotati
     path, traj = load_traj_path(traj_path)
     env = None
     if is_grounded(traj):  # ALFRED's, in a grounded data root: <root>/<split>/<task>/<trial>/traj_data.json
-        env = Env(frame_size, grounded_scenes=path.resolve().parents[3] / "scenes")
+        env = Env(frame_size, grounded_scenes=scenes_dir(path.resolve().parents[3]))
     frames = episode_frames(traj, frame_size, annotation, env=env)
     if png_dir is not None:
         png_dir = Path(png_dir)

@@ -155,7 +155,7 @@ def _successes(row: dict, split: str) -> tuple[int, int]:
     for run in row["runs"]:
         res = (run["results"] or {}).get(split, {}).get("all")
         if res and res.get("episodes"):
-            k += round(float(res["success_rate"]) * res["episodes"])
+            k += int(res["successes"])
             n += int(res["episodes"])
     return k, n
 
