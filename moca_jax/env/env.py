@@ -145,8 +145,6 @@ class Env:
         return self.reset_scene(scene, pose, task=task, high_pddl=high)
 
     def _reset_grounded(self, traj: dict, sd: dict) -> Observation:
-        """ALFRED's own trajectory: its initial state (object_poses, toggles, dirt, init pose) on
-        its rebuilt floor plan, with the task of its `task_type` / `pddl_params`."""
         num = sd.get("scene_num")
         if self.grounded_scenes is None:
             raise EnvError(f"traj_data: an ALFRED trajectory of FloorPlan{num}, which runs on ALFRED's rebuilt floor "
@@ -155,11 +153,20 @@ class Env:
                            "do this with data.source=alfred_grounded)")
         try:
             floor = self.grounded_scenes.get(num)
-            scene, pose = gs.initial_state(floor, traj, "traj_data")
-            task = Task.from_traj(traj) if "task_type" in traj else None
-        except (SceneError, TaskError, FileNotFoundError, KeyError, TypeError, ValueError) as e:
+        except (SceneError, FileNotFoundError, KeyError, TypeError, ValueError) as e:
             raise EnvError(f"traj_data (FloorPlan{num}, grounded): {e}") from None
-        pose = _checked_pose(scene, pose, "traj_data.scene.init_action")
+        return self.reset_floor_plan(floor, traj)
+
+    def reset_floor_plan(self, floor: Scene, traj: dict, where: str = "traj_data") -> Observation:
+        """Start an ALFRED trajectory on its rebuilt floor plan (scene/grounded.py): its initial
+        state (object_poses, toggles, dirt, init pose) and the task of its `task_type` /
+        `pddl_params`."""
+        try:
+            scene, pose = gs.initial_state(floor, traj, where)
+            task = Task.from_traj(traj, where) if "task_type" in traj else None
+        except (SceneError, TaskError, KeyError, TypeError, ValueError) as e:
+            raise EnvError(f"{where} (FloorPlan{floor.scene_num}, grounded): {e}") from None
+        pose = _checked_pose(scene, pose, f"{where}.scene.init_action")
         plan = traj.get("plan", {})
         high = plan.get("high_pddl", []) if isinstance(plan, dict) else []
         return self.reset_scene(scene, pose, task=task, high_pddl=high)

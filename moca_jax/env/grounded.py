@@ -17,10 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from moca_jax import alfred_spec as spec
-from moca_jax.env.env import Env
+from moca_jax.env.env import Env, EnvError
 from moca_jax.env.scene import grounded as gs
-from moca_jax.env.scene.data import SceneError
-from moca_jax.env.tasks import Task, TaskError
 from moca_jax.env.trajectory import rle_decode
 from moca_jax.util import progress_bar, write_json
 
@@ -91,13 +89,6 @@ def failure_category(error: str, env: Env | None = None, target: str | None = No
     return "other: " + e.split(":")[0][:60]
 
 
-def reset_grounded(env: Env, floor: "gs.Scene", traj: dict, where: str = "traj_data"):
-    """Start an episode of an ALFRED trajectory on its rebuilt floor plan (its own initial state)."""
-    scene, pose = gs.initial_state(floor, traj, where)
-    task = Task.from_traj(traj, where) if "task_type" in traj else None
-    return env.reset_scene(scene, pose, task=task, high_pddl=traj.get("plan", {}).get("high_pddl", []))
-
-
 def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "traj_data", *,
                       masks: dict | None = None) -> dict:
     """Replay one ALFRED expert trajectory; {success, met, total, category, failure, interactions,
@@ -106,8 +97,8 @@ def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "tra
     geometry is, not needed to succeed).
     `masks`, a dict, receives {low action index: the target's (H, W) mask in the rebuilt frame}."""
     try:
-        reset_grounded(env, floor, traj, where)
-    except (SceneError, TaskError, ValueError) as e:
+        env.reset_floor_plan(floor, traj, where)
+    except EnvError as e:
         return {"success": False, "met": 0, "total": 0, "category": "reset refused", "failure": str(e),
                 "interactions": 0, "mask_agree": 0, "clean": False}
     failure, category, n_inter, agree = "", "", 0, 0
@@ -221,4 +212,4 @@ def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None,
             "floor_plans": len(floors)}
 
 
-__all__ = ["build_scenes", "replay_split", "replay_trajectory", "reset_grounded", "failure_category"]
+__all__ = ["build_scenes", "replay_split", "replay_trajectory", "failure_category"]

@@ -296,24 +296,34 @@ class Renderer:
             before |= sep.T & (C[ax] <= hi[None, :, ax])  # i on the high side, camera on j's side
         # boxes separated along two axes with the camera on opposite sides do not constrain
         before &= ~(before & before.T)
+        forced = np.zeros((n, n), bool)
         if len(rel):
             before[rel[:, 1], rel[:, 0]] = False
             before[rel[:, 0], rel[:, 1]] = True
+            forced[rel[:, 0], rel[:, 1]] = True
         np.fill_diagonal(before, False)
+        np.fill_diagonal(forced, False)
         d = np.linalg.norm(np.maximum(np.maximum(lo - C, C - hi), 0), axis=1)
         indeg = before.sum(0).astype(np.int64)
+        forced_in = forced.sum(0).astype(np.int64)
         done = np.zeros(n, bool)
         order = []
-        big = 10 ** 6
         for _ in range(n):
-            cand = np.where((indeg == 0) & ~done, d, -1.0)
-            k = int(np.argmax(cand))
-            if cand[k] < 0:  # a cycle: break it at the farthest remaining node
-                k = int(np.argmax(np.where(done, -1.0, d)))
+            free = (indeg == 0) & ~done
+            if free.any():
+                k = int(np.argmax(np.where(free, d, -1.0)))
+            else:
+                # a cycle of the geometric constraints: break it at the node with the fewest unmet,
+                # the farthest of those, but never before what it is forced to follow (its container)
+                cand = ~done & (forced_in == 0)
+                if not cand.any():
+                    cand = ~done
+                least = indeg[cand].min()
+                k = int(np.argmax(np.where(cand & (indeg == least), d, -1.0)))
             order.append(k)
             done[k] = True
             indeg -= before[k]
-            indeg[k] = big
+            forced_in -= forced[k]
         return order
 
     def _scene_nodes(self, world, light):

@@ -18,7 +18,7 @@ GENERATOR_VERSION = 1
 # `sim.simulator`: a dataset made by another version is regenerated rather than trusted (it might
 # no longer replay). Bump it with any change to scenes, rules, rendering, the expert or the
 # language; tests/env/test_simulator_version.py holds a digest of the output and fails until you do.
-SIMULATOR_VERSION = "2026.12.17"
+SIMULATOR_VERSION = "2026.12.18"
 
 
 class TrajectoryError(ValueError):

@@ -86,6 +86,18 @@ def test_closed_containers_hide_their_contents():
     assert not set(inside) & {oid for oid, _ in obs.objects.values()}
 
 
+def test_draw_order_breaks_a_cycle_without_drawing_contents_before_their_container():
+    from moca_jax.env.render import Renderer
+
+    # a, b, c occlude each other in a cycle (a behind b along x, b behind c along y, c behind a
+    # along z, seen from the low corner); d, far behind them all, is forced to follow b, as an
+    # object in a basin follows the basin
+    boxes = np.array([[1, 0, 0, 2, 2, 1], [0, 1, 0, 1, 2, 2], [0, 0, 1, 2, 1, 2], [5, 5, 5, 6, 6, 6]], float)
+    order = Renderer._order(None, boxes, np.array([-5.0, -5.0, -5.0]), np.array([[1, 3]]))
+    assert sorted(order) == [0, 1, 2, 3]
+    assert order.index(1) < order.index(3)
+
+
 def test_frame_size_and_appearance_vary():
     env = _make_env(2, 0, 64)
     assert env.observation().rgb.shape == (64, 64, 3)

@@ -17,7 +17,7 @@ from moca_jax.env.trajectory import SIMULATOR_VERSION
 # (SIMULATOR_VERSION, digest of its output). When the test fails because the output changed:
 # bump SIMULATOR_VERSION in moca_jax/env/trajectory.py (so datasets made by the old simulator are
 # regenerated), then put the new version and the digest the failure prints here.
-GOLDEN = ("2026.12.17", "8ced9567d7c13cb3")
+GOLDEN = ("2026.12.18", "c0085c586035bf11")
 
 
 def _output_digest(root) -> str:
