@@ -22,8 +22,10 @@ from moca_jax import sweep
 from moca_jax.sweep import eval_hash, execution, train_hash
 from moca_jax.sweep.__main__ import main as sweep_main
 from moca_jax.sweep.reports import claim_rows
-from moca_jax.sweep.stats import difference_interval, proportion_difference_interval
+from moca_jax.sweep.stats import (difference_interval, paired_proportion_difference_interval,
+                                  proportion_difference_interval)
 from moca_jax.config import load_config
+from moca_jax.evaluation.store import ResultsLog
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = str(REPO / "configs" / "tiny.py")
@@ -65,6 +67,16 @@ def test_difference_intervals():
     assert proportion_difference_interval(0, 120, 0, 120)[1] > 0  # sound at 0 %
     with pytest.raises(ValueError):
         proportion_difference_interval(5, 4, 0, 10)
+    # Agresti-Min on 100 pairs, 12 won by the first side only and 2 by the second:
+    # p10 = 12.5/102, p01 = 2.5/102, half = 1.96 sqrt((p10 + p01 - (p10 - p01)^2) / 102).
+    diff, half = paired_proportion_difference_interval(12, 2, 100)
+    p10, p01 = 12.5 / 102, 2.5 / 102
+    assert diff == pytest.approx(0.10)
+    assert half == pytest.approx(1.959964 * math.sqrt((p10 + p01 - (p10 - p01) ** 2) / 102), rel=1e-6)
+    assert half < proportion_difference_interval(30, 100, 20, 100)[1]  # the same rates unpaired
+    assert paired_proportion_difference_interval(0, 0, 120)[1] > 0  # sound with no discordant episode
+    with pytest.raises(ValueError):
+        paired_proportion_difference_interval(60, 61, 120)
 
 
 def _claim_row(key, seen_rates, episodes=100):
@@ -88,6 +100,28 @@ def test_claims_are_checked_over_seeds_or_else_episodes():
     assert by_claim["(a) > (d)"]["verdict"] == "reversed"
     assert by_claim["(a) > (d)"]["interval"] == "episodes (300 / 100)"
     assert by_claim["(a) > z"]["verdict"] == "not run yet"
+
+
+def test_claims_pair_the_episodes_both_rows_ran():
+    # One seed each, the same 100 episodes: a wins 12 that b loses, b wins 2 that a loses
+    # (a 30/100, b 20/100). Paired, +10 +- 7.19 holds; unpaired (+10 +- 11.88) it would not.
+    keys = [f"task{i}#0" for i in range(100)]
+    a_won = set(range(18)) | set(range(20, 32))
+    b_won = set(range(18)) | {18, 19}
+    rows = []
+    for key, won in (("a", a_won), ("b", b_won)):
+        row = _claim_row(key, [len(won) / 100])
+        row["runs"][0]["seed"] = 123
+        row["runs"][0]["episodes"] = {"valid_seen": {k: int(i in won) for i, k in enumerate(keys)}}
+        rows.append(row)
+    preset = sweep.Preset("t", "t", (), claims=(("a", "b"),))
+    (line,) = claim_rows(preset, rows, ("valid_seen",))
+    assert line["interval"] == "paired episodes (100)" and line["verdict"] == "holds"
+    assert line["ours"] == "+10.00 ± 7.19"
+    # episodes that differ between the rows (or a run without them): unpaired
+    rows[1]["runs"][0]["episodes"]["valid_seen"] = {f"other{i}#0": 0 for i in range(100)}
+    (line,) = claim_rows(preset, rows, ("valid_seen",))
+    assert line["interval"] == "episodes (100 / 100)" and line["verdict"] == "cannot be separated"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -127,9 +161,13 @@ def fake_metrics(cfg):
 
 
 def fake_evaluate(cfg, run_dir, out_dir):
+    """fake_metrics, with one episode record per episode as the evaluator logs them."""
     assert (Path(run_dir) / "trained.txt").is_file(), "evaluated before training finished"
     _log(Path(run_dir).parent / "eval_calls.log", f"{Path(run_dir).name} {Path(out_dir).name}")
     m = fake_metrics(cfg)
+    for split in cfg.data.valid_splits:
+        ResultsLog(Path(out_dir) / f"{split}.jsonl").append(
+            {"task": f"task{i}", "repeat_idx": 0, "success": i < m["successes"]} for i in range(m["episodes"]))
     return {split: {"all": m} for split in cfg.data.valid_splits}
 
 
@@ -401,6 +439,24 @@ def test_collect_computes_nothing(tmp_path, fakes):
     assert len(logged_calls(cache, "train_calls.log")) == 1 and len(logged_calls(cache, "eval_calls.log")) == 1
     rows = json.loads((out / "sweep.json").read_text())["rows"]
     assert ["success_rate" in r["summary"]["valid_seen"] for r in rows] == [True, False, False]
+
+
+def test_one_seed_claims_pair_the_episodes_and_collect_writes_missing_outcomes(tmp_path, fakes):
+    rc, cache, out = _run(tmp_path, "--preset", "ia_oe", "--seeds", "1")
+    assert rc == 0
+    kept = sorted((tmp_path / "keep").glob("*/sweep_eval/*/" + sweep.EVAL_EPISODES))
+    assert len(kept) == 3
+    # full: 3 of 4 seen episodes (task0-2); w/o IA: 2 (task0-1), the same episodes
+    doc = json.loads(next(p for p in kept if json.loads(p.read_text())["splits"]["valid_seen"]["task2#0"]).read_text())
+    assert doc["splits"]["valid_seen"] == {"task0#0": 1, "task1#0": 1, "task2#0": 1, "task3#0": 0}
+    claims = (out / "table.md").read_text().split("## The paper's claims")[1].split("\n## ")[0]
+    assert claims.count("paired episodes (4)") == 4  # 2 claims x 2 splits
+    # evaluations finished before the sweep wrote outcomes: --collect writes them from the logs
+    for p in list(cache.rglob(sweep.EVAL_EPISODES)) + kept:
+        p.unlink()
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--seeds", "1", "--collect")
+    assert rc == 0 and sorted((tmp_path / "keep").glob("*/sweep_eval/*/" + sweep.EVAL_EPISODES)) == kept
+    assert (out / "table.md").read_text().count("paired episodes (4)") == 4
 
 
 def test_kept_results_survive_the_cache(tmp_path, fakes):

@@ -28,14 +28,14 @@ The package, one job a module:
 """
 
 from moca_jax.sweep.execution import LOCK, allowed_jobs, execute, execute_group, group_units
-from moca_jax.sweep.planning import (EVAL_DONE, EVAL_RESULTS, KEPT_EVAL_FILES, KEPT_RUN_FILES, TRAIN_DONE,
-                                     SweepError, Unit, eval_hash, plan, seeds_for, train_hash)
+from moca_jax.sweep.planning import (EVAL_DONE, EVAL_EPISODES, EVAL_RESULTS, KEPT_EVAL_FILES, KEPT_RUN_FILES,
+                                     TRAIN_DONE, SweepError, Unit, eval_hash, plan, seeds_for, train_hash)
 from moca_jax.sweep.presets import IA_OE, INPUTS, METRICS, PRESETS, STREAMS, TABLE3, Preset, Row
 from moca_jax.sweep.reports import format_cell, markdown, summarise, table_rows
 from moca_jax.sweep.stats import mean_interval, student_t_cdf, student_t_ppf
 
-__all__ = ["LOCK", "allowed_jobs", "execute", "execute_group", "group_units", "EVAL_DONE", "EVAL_RESULTS",
-           "KEPT_EVAL_FILES", "KEPT_RUN_FILES",
+__all__ = ["LOCK", "allowed_jobs", "execute", "execute_group", "group_units", "EVAL_DONE", "EVAL_EPISODES",
+           "EVAL_RESULTS", "KEPT_EVAL_FILES", "KEPT_RUN_FILES",
            "TRAIN_DONE", "SweepError", "Unit", "eval_hash", "plan", "seeds_for", "train_hash", "IA_OE", "INPUTS",
            "METRICS", "PRESETS", "STREAMS", "TABLE3", "Preset", "Row", "format_cell", "markdown", "summarise",
            "table_rows", "mean_interval", "student_t_cdf", "student_t_ppf"]

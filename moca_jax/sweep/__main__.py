@@ -63,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="list the rows, their configs and cache state; run nothing")
     parser.add_argument("--collect", action="store_true",
                         help="compute nothing: print and write the table from the runs already cached "
-                             "(e.g. while the sweep still runs in another process)")
+                             "(e.g. while the sweep still runs in another process), and copy their "
+                             "result files to the keep folder")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bars (neither the sweep's nor its runs')")
     return parser
@@ -114,8 +115,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.no_progress:  # also the runs' own bars, in this and every worker process
         os.environ[PROGRESS_ENV] = "0"
     try:
-        records = [] if args.collect else execute(units, jobs=jobs, progress=not args.no_progress,
-                                                  isolate=not args.in_process)
+        if args.collect:
+            records = []
+            for u in units:  # the keep folder brought up to date with what the cache holds
+                if u.evaluated:
+                    u.keep()
+        else:
+            records = execute(units, jobs=jobs, progress=not args.no_progress, isolate=not args.in_process)
     except SweepError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

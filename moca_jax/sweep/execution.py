@@ -19,7 +19,8 @@ from typing import Any, Callable
 from moca_jax.config import Config, config_hash, save_config
 from moca_jax.evaluation.runner import evaluate
 from moca_jax.pipeline import prepare
-from moca_jax.sweep.planning import DATA_SECTIONS, EVAL_DONE, EVAL_RESULTS, TRAIN_DONE, SweepError, Unit
+from moca_jax.sweep.planning import (DATA_SECTIONS, EVAL_DONE, EVAL_RESULTS, TRAIN_DONE, SweepError, Unit,
+                                     write_episode_outcomes)
 from moca_jax.sweep.presets import METRICS
 from moca_jax.util import progress_bar, write_json, write_text
 
@@ -191,6 +192,7 @@ def _execute_locked(units: list[Unit], train_fn: Callable, eval_fn: Callable,
                 raise SweepError(f"episodes raised errors ({', '.join(f'{s}: {n}' for s, n in errored.items() if n)}); "
                                  f"see the error field in {u.eval_dir}/<split>.jsonl, delete that folder to redo")
             _write_json(u.eval_dir / EVAL_RESULTS, results)
+            write_episode_outcomes(u.eval_dir, u.cfg.data.valid_splits)
             _write_json(u.eval_dir / EVAL_DONE, {"eval_s": time.time() - t0, "finished": time.time(),
                                                  "overrides": list(u.row.overrides)})
             u.keep()

@@ -17,8 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from moca_jax.config import Config, ConfigError, identity_dict, stable_hash
+from moca_jax.evaluation.store import SplitLogs
 from moca_jax.sweep.presets import Preset, Row
-from moca_jax.util import copy_file
+from moca_jax.util import copy_file, write_json
 
 # Sections that determine a trained model (everything but evaluation).
 TRAIN_SECTIONS = ("data", "env", "model", "train", "perception")
@@ -28,9 +29,11 @@ DATA_SECTIONS = ("data", "env", "perception")
 TRAIN_DONE = "sweep_train_done.json"
 EVAL_DONE = "sweep_eval_done.json"
 EVAL_RESULTS = "sweep_results.json"
+# Each episode's success, per split: what pairs two rows' evaluations episode by episode.
+EVAL_EPISODES = "sweep_episodes.json"
 # What the kept results of a run hold: enough to print its table row and plot its curves.
 KEPT_RUN_FILES = (TRAIN_DONE, "sweep_config.json", "metrics.jsonl")
-KEPT_EVAL_FILES = (EVAL_DONE, EVAL_RESULTS)
+KEPT_EVAL_FILES = (EVAL_DONE, EVAL_RESULTS, EVAL_EPISODES)
 
 
 class SweepError(RuntimeError):
@@ -77,7 +80,11 @@ class Unit:
         return self.keep_dir / name
 
     def keep(self) -> None:
-        """Copy the run's and its evaluation's result files (those that exist) to the keep folder."""
+        """Copy the run's and its evaluation's result files (those that exist) to the keep folder;
+        a finished evaluation's episode outcomes are first written from its episode logs where
+        it has none (evaluations finished before the sweep wrote them)."""
+        if (self.eval_dir / EVAL_DONE).is_file() and not (self.eval_dir / EVAL_EPISODES).is_file():
+            write_episode_outcomes(self.eval_dir, self.cfg.data.valid_splits)
         if self.keep_dir is None:
             return
         for src_dir, dst_dir, names in ((self.run_dir, self.keep_dir, KEPT_RUN_FILES),
@@ -85,6 +92,19 @@ class Unit:
             for name in names:
                 if (src_dir / name).is_file():
                     copy_file(src_dir / name, dst_dir / name)
+
+
+def write_episode_outcomes(eval_dir: Path, splits) -> dict:
+    """EVAL_EPISODES of an evaluation folder, from its per-episode logs (<split>.jsonl):
+    {"splits": {split: {"<task>#<repeat_idx>": 1 or 0}}}."""
+    out = {}
+    for split in splits:
+        records = SplitLogs(eval_dir, split).load()
+        out[split] = {f"{r['task']}#{int(r['repeat_idx'])}": int(bool(r.get("success")))
+                      for r in records.values()}
+    doc = {"splits": out}
+    write_json(Path(eval_dir) / EVAL_EPISODES, doc, indent=None)
+    return doc
 
 
 # The instance segmenter is trained apart from the policy (lazily, for evaluations with learned

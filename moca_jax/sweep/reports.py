@@ -7,9 +7,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from moca_jax.sweep.planning import EVAL_DONE, EVAL_RESULTS, TRAIN_DONE, Unit
+from moca_jax.sweep.planning import EVAL_DONE, EVAL_EPISODES, EVAL_RESULTS, TRAIN_DONE, Unit
 from moca_jax.sweep.presets import METRICS, Preset
-from moca_jax.sweep.stats import difference_interval, mean_interval, proportion_difference_interval
+from moca_jax.sweep.stats import (difference_interval, mean_interval, paired_proportion_difference_interval,
+                                  proportion_difference_interval)
 from moca_jax.util import format_table
 
 
@@ -41,9 +42,10 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
             results = _read_json(eval_dir / EVAL_RESULTS) if eval_dir else None
             train_info = _read_json(u.run_file(TRAIN_DONE)) or {}
             eval_info = (_read_json(eval_dir / EVAL_DONE) if eval_dir else None) or {}
+            episodes = (_read_json(eval_dir / EVAL_EPISODES) or {}).get("splits") if eval_dir else None
             run = {"seed": u.seed, "train_key": u.train_key, "eval_key": u.eval_key,
                    "run_dir": str(u.run_dir), "train_s": train_info.get("train_s"),
-                   "eval_s": eval_info.get("eval_s"), "results": results}
+                   "eval_s": eval_info.get("eval_s"), "results": results, "episodes": episodes}
             err = errors.get((u.train_key, u.eval_key))
             if err:
                 run["error"] = err
@@ -160,11 +162,38 @@ def _successes(row: dict, split: str) -> tuple[int, int]:
     return k, n
 
 
+def _paired(x: dict, y: dict, split: str) -> tuple[int, int, int] | None:
+    """(episodes won by x only, by y only, pairs) over the (seed, episode) pairs both rows ran,
+    or None unless every finished run of both rows has its episodes and the seeds match."""
+    runs = {}
+    for side, row in enumerate((x, y)):
+        for run in row["runs"]:
+            if run.get("results") is None:
+                continue
+            outcomes = (run.get("episodes") or {}).get(split)
+            if outcomes is None:
+                return None
+            runs.setdefault(run.get("seed"), [None, None])[side] = outcomes
+    if not runs or any(a is None or b is None for a, b in runs.values()):
+        return None
+    only_x = only_y = n = 0
+    for a, b in runs.values():
+        if set(a) != set(b):
+            return None
+        for key, won in a.items():
+            only_x += won and not b[key]
+            only_y += b[key] and not won
+            n += 1
+    return (only_x, only_y, n) if n else None
+
+
 def claim_rows(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...]) -> list[dict]:
     """Each of the paper's claims "x > y" (Task SR) per split: our difference with its 95 %
     interval and the verdict: it holds (the interval lies above 0), it is reversed (below 0), or
     the rows cannot be separated. Over seeds (Welch) where both rows have 2 or more, otherwise
-    over the episodes pooled across seeds (evaluation noise only: says so in the `interval` column)."""
+    over the episodes pooled across seeds (evaluation noise only: says so in the `interval` column):
+    paired episode by episode where both rows ran the same seeds on the same episodes, as every
+    row of a sweep does, else as independent samples."""
     by_key = {r["key"]: r for r in summary_rows}
     out = []
     for better, worse in preset.claims:
@@ -183,10 +212,15 @@ def claim_rows(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...]
             diff, half = difference_interval(sx["values"], sy["values"])
             interval = f"seeds ({sx['n']} / {sy['n']})"
             if half is None:
-                (k1, n1), (k2, n2) = _successes(x, split), _successes(y, split)
-                diff, half = proportion_difference_interval(k1, n1, k2, n2)
+                paired = _paired(x, y, split)
+                if paired is not None:
+                    diff, half = paired_proportion_difference_interval(*paired)
+                    interval = f"paired episodes ({paired[2]})"
+                else:
+                    (k1, n1), (k2, n2) = _successes(x, split), _successes(y, split)
+                    diff, half = proportion_difference_interval(k1, n1, k2, n2)
+                    interval = f"episodes ({n1} / {n2})"
                 diff, half = 100.0 * diff, 100.0 * half
-                interval = f"episodes ({n1} / {n2})"
             verdict = ("holds" if diff - half > 0 else "reversed" if diff + half < 0
                        else "cannot be separated")
             out.append({**line, "ours": f"{diff:+.2f} ± {half:.2f}", "interval": interval, "verdict": verdict})
@@ -207,6 +241,10 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
              format_table(table_rows(summary_rows, splits)), ""]
     if preset.claims:
         lines += ["## The paper's claims, checked (Task SR difference in points, 95 % interval)", "",
+                  "Interval over `seeds`: Welch's t over the rows' seeds. Over `paired episodes`: "
+                  "Agresti-Min over the episodes both rows ran (same seeds, same episodes); over "
+                  "`episodes`: Agresti-Caffo over each row's episodes. The episode intervals hold the "
+                  "evaluation's noise only, not the training seed's.", "",
                   format_table(claim_rows(preset, summary_rows, splits)), ""]
     times = []
     for r in summary_rows:

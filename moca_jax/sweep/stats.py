@@ -1,6 +1,7 @@
 """Mean and the half-width of the two-sided Student-t interval over seeds, in pure Python
 (Student's t CDF through the regularised incomplete beta function; its quantile by bisection),
-and intervals for the difference of two rows: over seeds (Welch) or over episodes."""
+and intervals for the difference of two rows: over seeds (Welch), or over episodes (paired where
+both rows ran the same episodes, else independent)."""
 
 from __future__ import annotations
 
@@ -113,3 +114,20 @@ def proportion_difference_interval(k1: int, n1: int, k2: int, n2: int,
     p1, p2 = (k1 + 1) / (n1 + 2), (k2 + 1) / (n2 + 2)
     z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
     return k1 / n1 - k2 / n2, z * math.sqrt(p1 * (1 - p1) / (n1 + 2) + p2 * (1 - p2) / (n2 + 2))
+
+
+def paired_proportion_difference_interval(only_first: int, only_second: int, n: int,
+                                          confidence: float = 0.95) -> tuple[float, float]:
+    """(difference of two success rates measured on the same n episodes, half-width) of the
+    Agresti-Min interval: from the discordant episodes (`only_first` succeeded on the first side
+    only, `only_second` on the second only), with half an episode added to each of the four cells
+    so that it stays sound when no episode is discordant. Pairing removes the episodes' own
+    difficulty from the noise, so it is narrower than the unpaired interval; it still counts only
+    evaluation noise, not the training seed's."""
+    if n <= 0 or only_first < 0 or only_second < 0 or only_first + only_second > n:
+        raise ValueError(f"paired_proportion_difference_interval needs 0 <= discordant counts, their sum <= n, "
+                         f"n > 0; got {only_first}, {only_second} of {n}")
+    m = n + 2.0
+    p10, p01 = (only_first + 0.5) / m, (only_second + 0.5) / m
+    z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
+    return (only_first - only_second) / n, z * math.sqrt(max(p10 + p01 - (p10 - p01) ** 2, 0.0) / m)
