@@ -27,6 +27,7 @@ from typing import Any, Iterable, Sequence
 from moca_jax.config import Config, ConfigError, apply_overrides, from_dict, read_config_json, to_dict
 from moca_jax.evaluation import metrics
 from moca_jax.evaluation.store import SplitLogs, task_key
+from moca_jax.jit_maps import MapGuard
 from moca_jax.util import progress_bar, write_json
 
 AGENTS = ("model", "expert", "expert_ocl", "random")
@@ -191,6 +192,8 @@ def _run_items(items: Sequence[WorkItem]) -> list[dict]:
             err, tb = error_summary(exc)
             records.append(_error_record(it, err, tb))
     if episodes:
+        # each language length compiles the agent's steps again: keep their code under the limit
+        _WORKER.setdefault("map_guard", MapGuard()).check()
         agent = _agent_for(subgoals)  # raises (the evaluation stops) if the run cannot be loaded
         video = _video_recorder(spec, ok_items, episodes)
         records += run_group(_WORKER["envs"], agent, episodes, split=split,

@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from moca_jax import pipeline
 from moca_jax.config import Config, ConfigError, read_config_json, save_config, to_dict
+from moca_jax.jit_maps import MapGuard
 from moca_jax.perception.weights import write_encoder_record
 from moca_jax.training import sharding, tensorboard
 from moca_jax.training.checkpoints import CheckpointError, RunCheckpoints
@@ -190,7 +191,7 @@ _EVAL_SUM = ("n_steps", "n_interact")
 
 
 def evaluate_split(comp: Components, state, prepared, split: str, batch_size: int, mesh,
-                   progress: bool) -> dict[str, float]:
+                   progress: bool, guard: MapGuard | None = None) -> dict[str, float]:
     """Validation losses and accuracies over a split (filler rows excluded)."""
     sums: dict[str, float] = {}
     weights: dict[str, float] = {}
@@ -214,6 +215,8 @@ def evaluate_split(comp: Components, state, prepared, split: str, batch_size: in
         rows = float(np.sum(batch["sample_valid"]))
         out = comp.eval_step(state.params, sharding.shard_batch(
             {k: batch[k] for k in comp.batch_keys}, mesh))
+        if guard is not None:
+            guard.check()
         if pending is not None:  # fetch one batch late, keeping the device busy
             absorb(*pending)
         pending = (out, rows)
@@ -352,6 +355,8 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
     def save_latest() -> None:
         ckpts.save("latest", ls.step, state, ls.meta(metrics.size(), t.seed))
 
+    # every batch shape compiles its own steps: keep their code under the kernel's mapping limit
+    guard = MapGuard()
     start_epoch, start_index = ls.epoch, ls.index
     try:
         for epoch in range(start_epoch, t.epochs):
@@ -364,6 +369,7 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
                                                 limit=steps_per_epoch):
                 batch = sharding.shard_batch({k: batch[k] for k in comp.batch_keys}, mesh)
                 state, step_metrics = comp.train_step(state, batch, base_key)
+                guard.check()
                 ls.step, ls.index, ls.timer_steps = ls.step + 1, ls.index + 1, ls.timer_steps + 1
                 _flush(ls, cfg, metrics, bar)  # the previous step's metrics: it has finished by now
                 ls.pending = (step_metrics, ls.step)
@@ -381,7 +387,7 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
             record = {"kind": "valid", "epoch": epoch, "step": ls.step,
                       "train_time_s": train_time}
             for split in prepared.valid_splits:
-                record[split] = evaluate_split(comp, state, prepared, split, eval_bs, mesh, progress)
+                record[split] = evaluate_split(comp, state, prepared, split, eval_bs, mesh, progress, guard)
             for split, slot in (("valid_seen", "best_seen"), ("valid_unseen", "best_unseen")):
                 loss = record.get(split, {}).get("loss", math.nan)
                 if split in record and loss < ls.best[split]:
