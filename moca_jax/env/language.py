@@ -44,6 +44,7 @@ NAMES: dict[str, tuple[str, ...]] = {
     "ArmChair": ("armchair", "chair"),
     "Bed": ("bed",),
     "Ottoman": ("ottoman", "footrest"),
+    "Cart": ("cart", "trolley"),
     "TVStand": ("tv stand", "television stand"),
     "Toilet": ("toilet",),
     "BathtubBasin": ("bathtub", "tub"),

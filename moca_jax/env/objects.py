@@ -301,6 +301,9 @@ _add("ArmChair", (0.9, 0.85, 0.85), "box", (140, 60, 60), receptacle=True, fixtu
      rooms=(LIVING, BEDROOM), surface_frac=0.53, back=0.25)
 _add("Ottoman", (0.6, 0.42, 0.6), "box", (110, 90, 70), receptacle=True, fixture=True,
      rooms=(LIVING,))
+# ALFRED's bathroom cart (FloorPlan401's): only in the floor plans rebuilt from ALFRED's files,
+# no room of the procedural layouts has one
+_add("Cart", (0.6, 0.9, 0.45), "box", (150, 150, 160), receptacle=True, fixture=True, rooms=())
 _add("TVStand", (1.3, 0.5, 0.45), "box", (70, 55, 45), receptacle=True, fixture=True,
      rooms=(LIVING, BEDROOM))
 _add("Television", (1.0, 0.6, 0.08), "slab", (20, 20, 25), toggleable=True, fixture=True,
