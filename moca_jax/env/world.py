@@ -21,7 +21,7 @@ import numpy as np
 from moca_jax import alfred_spec
 from moca_jax.env import objects as cat
 from moca_jax.env.scene import (CAMERA_HEIGHT, GRID, HORIZONS, AgentPose, Scene, SceneObject,
-                                find_place, footprint, sliced_object_id, surface)
+                                find_place, footprint, object_id_xyz, sliced_object_id, surface)
 
 VISIBILITY_DISTANCE = 1.5  # THOR's visibilityDistance in ALFRED (gen/constants.py)
 BAD_MASK = "Bad interact mask. Couldn't locate target object"
@@ -502,15 +502,21 @@ class World:
             target.clear()
 
     def _basin_of(self, faucet: SceneObject) -> str | None:
-        """The SinkBasin of the faucet's sink (ALFRED: the nearest visible basin)."""
+        """The SinkBasin of the faucet's sink (ALFRED: the basin nearest the faucet, by THOR's
+        positions, which objectIds carry; a rebuilt floor plan's boxes may sit elsewhere)."""
         basins = [o for o in self.objects.values() if o.object_type == cat.CLEAN_RECEPTACLE]
         same = [b for b in basins if faucet.support is not None and b.support == faucet.support]
         if same:
             return same[0].object_id
         if not basins:
             return None
-        fx, _, fz = faucet.position
-        return min(basins, key=lambda b: (b.position[0] - fx) ** 2 + (b.position[2] - fz) ** 2).object_id
+
+        def xz(o: SceneObject) -> tuple[float, float]:
+            xyz = object_id_xyz(o.object_id)
+            return (xyz[0], xyz[2]) if xyz is not None else (o.position[0], o.position[2])
+
+        fx, fz = xz(faucet)
+        return min(basins, key=lambda b: (xz(b)[0] - fx) ** 2 + (xz(b)[1] - fz) ** 2).object_id
 
     # -- THOR-like metadata -----------------------------------------------------------------------
     def metadata(self) -> dict:

@@ -245,6 +245,18 @@ def test_state_hooks(env):
     assert mug in w.cleaned and not w.objects[mug].is_dirty
 
 
+def test_a_faucet_cleans_the_basin_nearest_by_thor_positions():
+    # a rebuilt floor plan's basin box may sit away from where THOR had it (its objectId's
+    # position): ALFRED's rule, the basin nearest the faucet, reads the objectIds
+    counter = new_object("CounterTop", 1.0, 0.0, 0.31, size=(2.0, 0.92, 0.62))
+    faucet = new_object("Faucet", 0.5, 0.92, 0.1, object_id="Faucet|+00.50|+00.92|+00.10")
+    near_id = new_object("SinkBasin", 1.6, 0.76, 0.35, object_id="Sink|+00.50|+00.76|+00.30|SinkBasin")
+    near_box = new_object("SinkBasin", 0.6, 0.76, 0.35, object_id="Sink|+01.60|+00.76|+00.30|SinkBasin")
+    w = World(build_scene([counter, faucet, near_id, near_box], width=3.0, depth=2.0, scene_num=1,
+                          start=AgentPose(1.0, 1.25, 180, 30)))
+    assert w._basin_of(w.objects[faucet.object_id]) == near_id.object_id
+
+
 def test_alfred_state_reset_quirk_is_a_switch():
     for quirk, expected in ((False, True), (True, False)):
         w = World(make_kitchen_scene(), alfred_state_reset=quirk)

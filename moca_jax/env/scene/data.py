@@ -214,6 +214,15 @@ def format_object_id(object_type: str, x: float, y: float, z: float) -> str:
     return f"{object_type}|{x:+06.2f}|{y:+06.2f}|{z:+06.2f}"
 
 
+def object_id_xyz(object_id: str) -> tuple[float, float, float] | None:
+    """The (x, y, z) a THOR objectId carries (`Class|x|y|z...`: where THOR had the object), or None."""
+    parts = object_id.split("|") if isinstance(object_id, str) else []
+    try:
+        return tuple(float(v) for v in parts[1:4]) if len(parts) >= 4 else None
+    except ValueError:
+        return None
+
+
 def sliced_object_id(parent_id: str, slice_class: str, k: int) -> str:
     """`Apple|x|y|z|AppleSliced_0`, as THOR names the pieces of a sliced object."""
     return f"{parent_id}|{slice_class}_{k}"

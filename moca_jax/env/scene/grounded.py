@@ -34,7 +34,7 @@ import numpy as np
 from moca_jax.env import objects as cat
 from moca_jax.env.scene.data import (AGENT_RADIUS, CAMERA_HEIGHT, GRID, AgentPose, Appearance, Scene, SceneError,
                                      SceneObject, check_pose_angles, format_object_id, is_unseen, key_seed,
-                                     room_kind)
+                                     object_id_xyz, room_kind)
 from moca_jax.env.scene.alfred import apply_toggles_and_dirt
 from moca_jax.env.scene.geometry import footprint, surface
 from moca_jax.env.scene.procedural import scene_appearance
@@ -71,11 +71,8 @@ def parse_object_id(object_id: str, where: str) -> tuple[str, tuple[float, float
     """(class, (x, y, z)) of a THOR objectId `Class|x|y|z`, `Sink|x|y|z|SinkBasin` (the basin) or
     `Apple|x|y|z|AppleSliced_2` (a piece: the class of the piece, the whole's position)."""
     parts = object_id.split("|") if isinstance(object_id, str) else []
-    try:
-        xyz = tuple(float(v) for v in parts[1:4])
-    except ValueError:
-        xyz = ()
-    if len(parts) not in (4, 5) or len(xyz) != 3:
+    xyz = object_id_xyz(object_id)
+    if len(parts) not in (4, 5) or xyz is None:
         raise SceneError(f"{where}: {object_id!r} is not a THOR objectId (expected Class|x|y|z)")
     cls = parts[0] if len(parts) == 4 else re.sub(r"_\d+$", "", parts[4])
     return cls, xyz
@@ -311,14 +308,19 @@ def fit_fixture(f: _Fixture, cells_xz: np.ndarray) -> SceneObject:
         gaze = np.array([_gaze_point(p, y0 + sy) for p, _ in f.touches])
         x, z = float(np.median(gaze[:, 0])), float(np.median(gaze[:, 1]))
     box = (x - sx / 2, z - sz / 2, x + sx / 2, z + sz / 2)
-    if c.receptacle and c.holds == "inside" and f.holds and f.touches:
+    holds = f.holds
+    if c.holds == "inside":
+        # a container is no larger than about its prior: a pickup placed far away is another's
+        reach = max(sx, sz) + 0.5
+        holds = [p for p in holds if math.hypot(p[0] - x, p[2] - z) <= reach]
+    if c.receptacle and c.holds == "inside" and holds and f.touches:
         # its contents sit just behind its open front (seen through it), not deep in a prior box
         axis, sign = {0: (1, 1), 90: (0, 1), 180: (1, -1), 270: (0, -1)}[facing]
-        front = max(sign * p[2 * axis] for p in f.holds) + 0.1
+        front = max(sign * p[2 * axis] for p in holds) + 0.1
         depth = sz if axis == 1 else sx
         lo_hi = sorted((sign * front, sign * (front - depth)))
         box = (box[0], lo_hi[0], box[2], lo_hi[1]) if axis == 1 else (lo_hi[0], box[1], lo_hi[1], box[3])
-    pts = [(p[0], p[2]) for p in f.holds]
+    pts = [(p[0], p[2]) for p in holds]
     if f.cls in LARGE:
         top = y0 + sy * (c.surface_frac if c.receptacle else 1.0)
         pts += [_gaze_point(p, top) for p, _ in f.touches]
@@ -437,6 +439,8 @@ def _receptacle_under(objs: list[SceneObject], x: float, y: float, z: float, ski
             continue
         bx0, by0, bz0, bx1, by1, bz1 = r.box
         inside = r.cls.holds == "inside" and by0 - 0.05 <= y <= by1
+        if r.cls.openable and r.cls.holds == "inside" and not inside and not r.cls.pickupable:
+            continue  # on a drawer's or a fridge's top is not in it (closed, it would hide it)
         d = 0.0 if inside else (abs(y - sy) if y - sy >= -0.1 else math.inf)
         if r.cls.pickupable:
             # THOR's pivots put a spoon in a cup at the cup's own height: the larger one holds
@@ -446,6 +450,29 @@ def _receptacle_under(objs: list[SceneObject], x: float, y: float, z: float, ski
         if d < best_d:
             best, best_d = r.object_id, d
     return best
+
+
+def _open_what_the_plan_takes_from(scene: Scene, traj: dict) -> None:
+    """A container the expert takes something from, or puts something in, before it ever opens
+    it was open at the start (ALFRED's scene record keeps no open states)."""
+    by_id = {o.object_id: o for o in scene.objects}
+    opened = set()
+    for low in traj.get("plan", {}).get("low_actions", []):
+        api = (low or {}).get("api_action") or {}
+        action, oid = api.get("action"), api.get("objectId")
+        if action in ("OpenObject", "CloseObject"):
+            opened.add(oid)
+            continue
+        if action == "PickupObject":
+            o = by_id.get(oid)
+            container = by_id.get(o.parent) if o is not None and o.parent else None
+        elif action == "PutObject":
+            container = by_id.get(api.get("receptacleObjectId") or oid)
+        else:
+            continue
+        if container is not None and container.cls.openable and container.object_id not in opened:
+            container.is_open = True
+            opened.add(container.object_id)
 
 
 def initial_state(floor: Scene, traj: dict, where: str = "traj_data") -> tuple[Scene, AgentPose]:
@@ -500,12 +527,14 @@ def initial_state(floor: Scene, traj: dict, where: str = "traj_data") -> tuple[S
         o.parent = _receptacle_under(scene.objects, *o.position, skip=o)
     # the plan's own word on where its targets start (a pickup's coordinateReceptacleObjectId)
     by_id = {o.object_id: o for o in scene.objects}
+    placed = set()
     for entry in traj.get("plan", {}).get("high_pddl", []):
         pa = (entry or {}).get("planner_action") or {}
         src = _coordinate(pa.get("coordinateReceptacleObjectId"), where)
         target = by_id.get(pa.get("objectId", ""))
-        if pa.get("action") != "PickupObject" or src is None or target is None:
-            continue
+        if pa.get("action") != "PickupObject" or src is None or target is None or target.object_id in placed:
+            continue  # only an object's first pickup says where it starts (a later one, where it was put)
+        placed.add(target.object_id)
         cands = [r for r in scene.objects if r.object_type == src[0] and r is not target]
         if cands:  # by objectId position: a fitted box may have moved from it
             r = min(cands, key=lambda r: sum((a - b) ** 2 for a, b in zip(parse_object_id(r.object_id, where)[1],
@@ -519,6 +548,7 @@ def initial_state(floor: Scene, traj: dict, where: str = "traj_data") -> tuple[S
                 break
             seen.add(r)
             r = by_id[r].parent
+    _open_what_the_plan_takes_from(scene, traj)
     apply_toggles_and_dirt(scene, sd, f"{where}.scene")
     pose = _pose_of(sd.get("init_action") or {}, f"{where}.scene.init_action")
     return scene, AgentPose(pose.x - ox, pose.z - oz, pose.rotation, pose.horizon)
