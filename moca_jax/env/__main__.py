@@ -173,7 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="split to replay (default valid_seen)")
     ar.add_argument("--scenes", type=Path, default=None,
                     help="scene folder written by alfred-scenes (default: rebuild the split's floor plans now)")
-    ar.add_argument("--limit", type=int, default=None, help="replay only the first N trajectories")
+    ar.add_argument("--limit", type=int, default=None,
+                    help="replay only N trajectories, the first N of the fixed pseudo-random order that "
+                         "data.alfred_trajectories takes (a larger N extends a smaller one)")
     ar.add_argument("--examples", type=int, default=0, help="print up to N example failures per category")
     ar.add_argument("--json", type=Path, default=None, help="also write the results to this JSON file")
     ar.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -10,6 +10,7 @@ not reach them is counted under the category of its first failing step (`failure
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections import Counter
 from pathlib import Path
@@ -23,6 +24,15 @@ from moca_jax.env.trajectory import rle_decode
 from moca_jax.util import progress_bar, write_json
 
 ALL_SPLITS = ("train", "valid_seen", "valid_unseen")
+
+
+def choose(alfred_root, split: str, n: int) -> list[Path]:
+    """The first `n` (0 = all) trajectory files of a split in a fixed pseudo-random order (a hash
+    of each one's `<task>/<trial>`): the first n mix task types and floor plans, and a larger n
+    extends a smaller one."""
+    paths = list(gs.iter_split_files(alfred_root, split))
+    paths.sort(key=lambda p: hashlib.sha1(f"{p.parent.parent.name}/{p.parent.name}".encode()).hexdigest())
+    return paths[:n] if n > 0 else paths
 
 
 def build_scenes(root, out_dir=None, *, scene_nums=None, progress: bool = True) -> dict[int, "gs.Scene"]:
@@ -174,7 +184,7 @@ def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None,
     """Replay every expert trajectory of `split` on its rebuilt floor plan: success rate, goal-
     condition rate, failures by category (and a few examples each), mask agreement, wall time."""
     t0 = time.perf_counter()
-    paths = list(gs.iter_split_files(root, split))[:limit]
+    paths = sorted(choose(root, split, limit or 0))  # chosen pseudo-randomly, replayed in folder order
     trajs = [(p, gs.read_traj(p)) for p in paths]
     nums = sorted({t["scene"]["scene_num"] for _, t in trajs})
     if scenes_dir is not None:
@@ -212,4 +222,4 @@ def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None,
             "floor_plans": len(floors)}
 
 
-__all__ = ["build_scenes", "replay_split", "replay_trajectory", "failure_category"]
+__all__ = ["build_scenes", "choose", "replay_split", "replay_trajectory", "failure_category"]

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Mapping
 
 from moca_jax.env.env import Env
-from moca_jax.env.grounded import ALL_SPLITS, build_scenes, replay_trajectory
+from moca_jax.env.grounded import ALL_SPLITS, build_scenes, choose, replay_trajectory
 from moca_jax.env.scene import grounded as gs
 from moca_jax.env.scene.data import SceneError
 from moca_jax.env.trajectory import SIMULATOR_VERSION, mask_args
@@ -57,24 +57,18 @@ def scenes_dir(data_root) -> Path:
 
 
 def builder_key() -> str:
-    """What the rebuilt scenes depend on: the builder's and the catalogue's code, the simulator."""
-    from moca_jax.env import objects
+    """What the rebuilt scenes and their replays depend on: the builder's, the catalogue's, the
+    world rules' and the renderer's code, and the simulator's version."""
+    from moca_jax.env import objects, render, world
 
     h = hashlib.sha256(SIMULATOR_VERSION.encode())
-    for module in (gs, objects):
+    for module in (gs, objects, world, render):
         h.update(Path(module.__file__).read_bytes())
     return h.hexdigest()[:12]
 
 
 def _digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()[:12]
-
-
-def choose(alfred_root: Path, split: str, n: int) -> list[Path]:
-    """The first `n` (0 = all) trajectory files of a split in the fixed pseudo-random order."""
-    paths = list(gs.iter_split_files(alfred_root, split))
-    paths.sort(key=lambda p: hashlib.sha1(f"{p.parent.parent.name}/{p.parent.name}".encode()).hexdigest())
-    return paths[:n] if n > 0 else paths
 
 
 def _check_request(alfred_root: Path, counts: Mapping[str, int]) -> None:
