@@ -317,6 +317,11 @@ def _fronted(b: Builder, o: SceneObject, iid: int, quads) -> list[Parts]:
 
 def _cabinet(b: Builder, o: SceneObject, iid: int, world) -> list[Parts]:
     sy, col = o.size[1], o.colour
+    if o.support is not None:  # set into a counter or a dresser: only its door shows
+        p = Parts(iid, o.box)
+        b.front_quad(p, o.box, o.facing, 0.04, 0.96, 0.04, sy - 0.04, lighter(col, 1.08), out=0.012)
+        b.front_quad(p, o.box, o.facing, 0.78, 0.86, sy * 0.6, sy * 0.85, (70, 65, 60), out=0.016)
+        return [p]
     return _fronted(b, o, iid, [(0.06, 0.94, 0.04, sy - 0.04, lighter(col, 1.08)),
                                 (0.78, 0.86, sy * 0.6, sy * 0.85, (70, 65, 60), 0.01)])
 

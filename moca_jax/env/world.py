@@ -505,7 +505,7 @@ class World:
         """The SinkBasin of the faucet's sink (ALFRED: the basin nearest the faucet, by THOR's
         positions, which objectIds carry; a rebuilt floor plan's boxes may sit elsewhere)."""
         basins = [o for o in self.objects.values() if o.object_type == cat.CLEAN_RECEPTACLE]
-        same = [b for b in basins if faucet.support is not None and b.support == faucet.support]
+        same = [b for b in basins if faucet.support is not None and faucet.support in (b.support, b.object_id)]
         if same:
             return same[0].object_id
         if not basins:

@@ -116,13 +116,14 @@ def test_valid_unseen_floor_plans_are_built_from_valid_unseen_alone(alfred_valid
     assert gs.load_floor_plan(tmp_path, 424).objects == scene.objects
 
 
-@pytest.mark.parametrize("scene_num", [16, 207, 1, 8, 20])
+@pytest.mark.parametrize("scene_num", [16, 207, 1, 8, 20, 224, 415, 423])
 def test_real_valid_seen_trajectories_replay_to_their_goal_conditions(alfred_valid_root, scene_num):
     # built from valid_seen's own files (train is not in the fixture): every trajectory of these
     # floor plans succeeds. 16: a kitchen (heat, cool, clean, movable receptacle); 207: a living
     # room; 1, 8, 20: kitchens that failed before the start state and basin fixes (a knife picked
     # up twice, the second time from the fridge; a knife on a counter above a drawer; a pickup far
-    # from a sink basin counted as one of its contents)
+    # from a sink basin counted as one of its contents); 224, 415: a dresser's drawers, 423: a
+    # bathroom counter's drawers and a faucet, which the rebuilt boxes hid before they were mounted
     ev = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [scene_num])[scene_num]
     floor = gs.build_floor_plan(ev)
     env = Env(300)

@@ -383,6 +383,35 @@ def _uncover(fixtures: list[SceneObject], items: list) -> None:
                 o.size = (bx1 - bx0, o.size[1], bz1 - bz0)
 
 
+# Furniture whose rebuilt box may swallow the drawers and cabinets set into it.
+HOSTS = ("CounterTop", "Dresser", "Desk", "SideTable", "TVStand", "Shelf")
+
+
+def _mount_fronts(fixtures: list[SceneObject]) -> None:
+    """A drawer or cabinet whose box lies mostly inside a counter's or a dresser's (the rebuilt
+    boxes nest them, where THOR's counter has them in its front) is mounted in it: its support,
+    so that it is drawn after the furniture, as its front; a faucet likewise on its basin."""
+    def overlap(a, b) -> float:
+        return float(np.prod([max(0.0, min(a[i + 3], b[i + 3]) - max(a[i], b[i])) for i in range(3)]))
+
+    basins = [o for o in fixtures if o.object_type == "SinkBasin"]
+    for o in fixtures:  # a faucet stands at its basin: drawn after it, not under its rim
+        xyz = object_id_xyz(o.object_id)
+        if o.object_type != "Faucet" or o.support is not None or xyz is None or not basins:
+            continue
+        near = min(basins, key=lambda b: math.dist(object_id_xyz(b.object_id)[::2], xyz[::2]))
+        if math.dist(object_id_xyz(near.object_id)[::2], xyz[::2]) <= 0.6:
+            o.support = near.object_id
+    hosts = [o for o in fixtures if o.object_type in HOSTS]
+    for o in fixtures:
+        if o.object_type not in ("Drawer", "Cabinet") or o.support is not None:
+            continue
+        vol = float(np.prod(o.size))
+        best = max(hosts, key=lambda h: overlap(o.box, h.box), default=None)
+        if best is not None and vol > 0 and overlap(o.box, best.box) >= 0.5 * vol:
+            o.support = best.object_id
+
+
 def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
     """The Scene of one floor plan (fixtures only; pickupables come with each trajectory)."""
     n = evidence.scene_num
@@ -393,6 +422,7 @@ def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
     fixtures = [o for o in (fit_fixture(f, cells_alfred) for f in evidence.fixtures.values()) if o is not None]
     _carve_basins(fixtures)
     _uncover(fixtures, sorted(evidence.targets, key=lambda t: (t[:3], t[3] or "")))
+    _mount_fronts(fixtures)
     for o in fixtures:
         if o.object_type == "SinkBasin":  # the faucet's basin: ALFRED's `Sink|...|SinkBasin`
             o.support = o.object_id.rsplit("|", 1)[0] if o.object_id.count("|") == 4 else None
