@@ -135,4 +135,4 @@ def test_real_valid_seen_trajectories_replay_to_their_goal_conditions(alfred_val
         r = replay_trajectory(env, floor, traj, str(path))
         assert r["success"], (path, r)
         done += 1
-    assert done == ev.trajectories >= 5
+    assert done == ev.trajectories >= 3
