@@ -1,9 +1,10 @@
 """The CPU config: quick.py's model and semantic perception, trained on more data for longer.
 
-Against `configs/quick.py`: 2,000 expert trajectories (6,000 annotations, with one colour-swap
-variant each) instead of 1,000, and 6 epochs of 1,500 steps of batch 8 (9,000 steps; quick:
-2,250), lr 1e-3 with the x0.1 step after 5; batches of similar lengths, as in quick.py. 40
-trajectories per validation split (120 episodes).
+Against `configs/quick.py`: 4,000 expert trajectories (12,000 annotations, with one colour-swap
+variant each) instead of 1,000, and 3 epochs of 3,000 steps of batch 8 (9,000 steps; quick:
+2,250), lr 1e-3 with the x0.1 step after 2; batches of similar lengths, as in quick.py. 40
+trajectories per validation split (120 episodes). Measured (docs/results.md, lever row 16):
+22.50 % Task seen, 27.50 % unseen, 1 h 22 min end to end on the 2-core machine under load.
 
 Both configs depart from MOCA in the same named switches (README, "Faithful by default"),
 chiefly `perception.mode='semantic'`: privileged per-cell class occupancy from the simulator's
@@ -20,10 +21,10 @@ from moca_jax.config import Config, load_config
 def get_config() -> Config:
     cfg = load_config(Path(__file__).with_name("quick.py"))
     cfg.name = "cpu"
-    cfg.data.root = "data/sim_cpu"
+    cfg.data.root = "data/sim_cpu4k"
     # 40 validation trajectories x 3 annotations = 120 episodes per split.
-    cfg.data.sim_trajectories = {"train": 2000, "valid_seen": 40, "valid_unseen": 40}
-    cfg.train.epochs = 6
-    cfg.train.lr_decay_epochs = 5
+    cfg.data.sim_trajectories = {"train": 4000, "valid_seen": 40, "valid_unseen": 40}
+    cfg.train.epochs = 3
+    cfg.train.lr_decay_epochs = 2
     cfg.eval.batch_episodes = 20
     return cfg

@@ -1,9 +1,9 @@
-"""The ablation sweeps' base config: `configs/cpu.py` trained for 3 epochs instead of 6.
+"""The ablation sweeps' base config: `configs/cpu.py` on 2,000 training trajectories.
 
 Sized for the paper's Table 3 (8 rows x 3 seeds) in about 8.5 hours of a 2-core CPU (rows
 (a)-(f) of one seed: 103 minutes, measured on a shared machine; rows (g), (h) about 32 minutes
 each; docs/results.md):
-cpu.py's data (2,000 training trajectories, 120 episodes per validation split), model,
+2,000 training trajectories (cpu.py has 4,000 now), 120 episodes per validation split, cpu.py's model,
 privileged semantic perception, oracle instance masks and batches of similar lengths, with
 3 epochs (4,500 steps of batch 8 with DA; 2,250 without) at lr 1e-3 and the x0.1 step after
 2. Table 4 and the input ablations share its "full" training with Table 3's row (a).
@@ -19,6 +19,9 @@ from moca_jax.config import Config, load_config
 def get_config() -> Config:
     cfg = load_config(Path(__file__).with_name("cpu.py"))
     cfg.name = "sweep"
+    # the data of cpu.py's earlier version (lever row 14), on which the kept runs were trained
+    cfg.data.root = "data/sim_cpu"
+    cfg.data.sim_trajectories = {"train": 2000, "valid_seen": 40, "valid_unseen": 40}
     cfg.train.epochs = 3
     cfg.train.lr_decay_epochs = 2
     return cfg
