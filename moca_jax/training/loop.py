@@ -387,7 +387,7 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
             record = {"kind": "valid", "epoch": epoch, "step": ls.step,
                       "train_time_s": train_time}
             for split in prepared.valid_splits:
-                record[split] = evaluate_split(comp, state, prepared, split, eval_bs, mesh, progress, guard)
+                record[split] = evaluate_split(comp, state, prepared, split, eval_bs, mesh, progress, guard=guard)
             for split, slot in (("valid_seen", "best_seen"), ("valid_unseen", "best_unseen")):
                 loss = record.get(split, {}).get("loss", math.nan)
                 if split in record and loss < ls.best[split]:

@@ -84,7 +84,7 @@ def test_checkpoint_selection(tmp_path, monkeypatch):
     scripted = {"valid_seen": [3.0, 1.0, 2.0], "valid_unseen": [3.0, 4.0, 2.5]}
     calls = {"valid_seen": 0, "valid_unseen": 0}
 
-    def fake_eval(comp, state, prepared, split, batch_size, mesh, progress):
+    def fake_eval(comp, state, prepared, split, batch_size, mesh, progress, guard=None):
         loss = scripted[split][calls[split]]
         calls[split] += 1
         return {"loss": loss}
