@@ -515,8 +515,8 @@ class World:
             xyz = object_id_xyz(o.object_id)
             return (xyz[0], xyz[2]) if xyz is not None else (o.position[0], o.position[2])
 
-        fx, fz = xz(faucet)
-        return min(basins, key=lambda b: (xz(b)[0] - fx) ** 2 + (xz(b)[1] - fz) ** 2).object_id
+        f = xz(faucet)
+        return min(basins, key=lambda b: math.dist(xz(b), f)).object_id
 
     # -- THOR-like metadata -----------------------------------------------------------------------
     def metadata(self) -> dict:

@@ -98,10 +98,9 @@ def write_episode_outcomes(eval_dir: Path, splits) -> dict:
     """EVAL_EPISODES of an evaluation folder, from its per-episode logs (<split>.jsonl):
     {"splits": {split: {"<task>#<repeat_idx>": 1 or 0}}}."""
     out = {}
-    for split in splits:
-        records = SplitLogs(eval_dir, split).load()
-        out[split] = {f"{r['task']}#{int(r['repeat_idx'])}": int(bool(r.get("success")))
-                      for r in records.values()}
+    for split in splits:  # keyed as the logs key them (evaluation.store.task_key)
+        out[split] = {"#".join(map(str, key)): int(bool(r.get("success")))
+                      for key, r in SplitLogs(eval_dir, split).load().items()}
     doc = {"splits": out}
     write_json(Path(eval_dir) / EVAL_EPISODES, doc, indent=None)
     return doc

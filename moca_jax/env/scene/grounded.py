@@ -394,13 +394,14 @@ def _mount_fronts(fixtures: list[SceneObject]) -> None:
     def overlap(a, b) -> float:
         return float(np.prod([max(0.0, min(a[i + 3], b[i + 3]) - max(a[i], b[i])) for i in range(3)]))
 
-    basins = [o for o in fixtures if o.object_type == "SinkBasin"]
+    basins = [(b, object_id_xyz(b.object_id)) for b in fixtures if b.object_type == "SinkBasin"]
+    basins = [(b, xyz[::2]) for b, xyz in basins if xyz is not None]
     for o in fixtures:  # a faucet stands at its basin: drawn after it, not under its rim
-        xyz = object_id_xyz(o.object_id)
-        if o.object_type != "Faucet" or o.support is not None or xyz is None or not basins:
+        xyz = object_id_xyz(o.object_id) if o.object_type == "Faucet" and o.support is None else None
+        if xyz is None or not basins:
             continue
-        near = min(basins, key=lambda b: math.dist(object_id_xyz(b.object_id)[::2], xyz[::2]))
-        if math.dist(object_id_xyz(near.object_id)[::2], xyz[::2]) <= 0.6:
+        near, bxz = min(basins, key=lambda t: math.dist(t[1], xyz[::2]))
+        if math.dist(bxz, xyz[::2]) <= 0.6:
             o.support = near.object_id
     hosts = [o for o in fixtures if o.object_type in HOSTS]
     for o in fixtures:
