@@ -330,12 +330,12 @@ class World:
 
     def _spot_for(self, h: SceneObject, r: SceneObject, near: tuple[float, float] | None = None,
                   pending: tuple[SceneObject, ...] = ()):
-        """A free spot for `h` on/in `r` (either way round), nearest `near` (default: the agent);
+        """A free spot for `h` on/in `r` (either way round), nearest `near` (default: `_put_near`);
         `pending` are objects about to be added (a slice's pieces) that take room too."""
         others = [self.objects[k] for k in self.contents(r.object_id)]
         others += [o for o in self.objects.values() if o.support == r.object_id]
         others += [p for p in pending if p.parent == r.object_id]
-        near = near or (self.agent.x, self.agent.z)
+        near = near or self._put_near(r)
         thor = self.scene.any_receptacle
         for size in (h.size, (h.size[2], h.size[1], h.size[0])):
             spot = find_place(r, size, others, near=near, capacity=not thor)
@@ -347,6 +347,17 @@ class World:
             x0, z0, x1, z1, y, _ = surface(r)
             return ((x0 + x1) / 2, y, (z0 + z1) / 2)
         return None
+
+    def _put_near(self, r: SceneObject) -> tuple[float, float]:
+        """Where a put aims: the point nearest the agent; in scenes with THOR's put rules (the
+        rebuilt floor plans), the middle of an openable container's front, where the expert's
+        next look finds it past the door and the side walls from wherever it stands."""
+        if not (self.scene.any_receptacle and r.cls.openable and r.cls.holds == "inside"):
+            return self.agent.x, self.agent.z
+        x0, _, z0, x1, _, z1 = r.box
+        f = r.facing % 360
+        return {0: ((x0 + x1) / 2, z1), 180: ((x0 + x1) / 2, z0),
+                90: (x1, (z0 + z1) / 2), 270: (x0, (z0 + z1) / 2)}[f]
 
     def _move_tree(self, o: SceneObject, spot) -> None:
         """Move an object (and what is inside it) so that its bottom centre is at `spot`."""

@@ -86,6 +86,40 @@ def test_fixtures_fit_the_poses_that_use_them():
     assert scene.navigable.sum() == 4 and counter.size[1] == pytest.approx(0.95)  # top = what it held
 
 
+def test_a_fixture_faces_against_the_way_the_agent_looked_at_it():
+    from moca_jax.env.scene import AgentPose
+    # FloorPlan417's under-sink cabinet: opened from diagonally in front of its objectId's
+    # position, always looking along -x, so its front faces +x (90), not +z
+    looks = [(AgentPose(-2.25, -1.0, 270, 60), "OpenObject"), (AgentPose(-2.25, -0.75, 270, 60), "CloseObject")]
+    assert gs._facing(-2.50, -1.24, looks) == 90
+    # looks split two ways: the side the agent stood on decides
+    split = [(AgentPose(1.0, 0.0, 270, 30), "OpenObject"), (AgentPose(1.0, 0.0, 180, 30), "OpenObject")]
+    assert gs._facing(0.0, 0.1, split) == 90
+    assert gs._facing(0.0, 0.0, []) == 0
+
+
+def test_an_appliance_stands_on_the_counter_under_it():
+    from moca_jax.env.scene import new_object
+    # FloorPlan4: the microwave's objectId puts its base at 1.11 m, the counter's top (from what
+    # rested on it) is 1.16 m; sunk into it, the counter's top hid an egg put in the microwave
+    counter = new_object("CounterTop", 0.0, 0.0, 0.0, size=(1.0, 1.16, 0.7))
+    microwave = new_object("Microwave", 0.1, 1.11, 0.0)
+    far = new_object("Toaster", 3.0, 0.9, 0.0)  # over no counter: left where it is
+    gs._stand_on_counters([counter, microwave, far])
+    assert microwave.position[1] == pytest.approx(1.16) and far.position[1] == pytest.approx(0.9)
+
+
+def test_a_pickup_from_a_basin_finds_the_basin_its_objectid_names():
+    # a `Sink|..|SinkBasin` objectId carries the sink's height (0), the planner's coordinate the
+    # basin's (0.91): matched in 3-D they made a second basin, whose box hid the sink's faucet
+    ev = gs.FloorPlanEvidence(420)
+    basin = "Sink|-02.27|+00.00|-01.52|SinkBasin"
+    ev.fixture(basin, "SinkBasin", gs.parse_object_id(basin, "test")[1])
+    ev.sources.append(("SinkBasin", (-2.22, 0.91, -1.50), (-2.3, 0.85, -1.5), "SoapBar|-02.30|+00.85|-01.50"))
+    ev.resolve_sources()
+    assert list(ev.fixtures) == [basin] and ev.fixtures[basin].holds == [(-2.3, 0.85, -1.5)]
+
+
 def test_hand_written_trajectory_replays_to_its_goal_and_scene_files_round_trip(tmp_path):
     ev = gs.FloorPlanEvidence(1)
     ev.add(_make_hand_traj())

@@ -257,6 +257,23 @@ def test_a_faucet_cleans_the_basin_nearest_by_thor_positions():
     assert w._basin_of(w.objects[faucet.object_id]) == near_id.object_id
 
 
+@pytest.mark.parametrize("thor_rules", [False, True])
+def test_a_put_into_an_open_container_in_a_rebuilt_scene_aims_at_the_middle_of_its_front(thor_rules):
+    # from an agent off to one side, the free spot nearest it lies in the corner that the
+    # container's side wall and swung door hide from where it stands; the procedural scenes
+    # keep that rule (their data is pinned by the simulator version)
+    fridge = new_object("Fridge", 1.0, 0.0, 0.4, facing=0, is_open=True)
+    apple = new_object("Apple", 1.8, 0.0, 1.0)
+    scene = build_scene([fridge, apple], width=3.0, depth=2.0, scene_num=1, start=AgentPose(1.75, 1.25, 180, 30))
+    w = World(dataclasses.replace(scene, any_receptacle=thor_rules))
+    assert w.apply("PickupObject", apple.object_id).success
+    assert w.apply("PutObject", fridge.object_id).success
+    x, _, z = w.objects[apple.object_id].position
+    x0, _, z0, x1, _, z1 = fridge.box
+    middle = abs(x - (x0 + x1) / 2) < 0.05 and z > (z0 + z1) / 2  # in the middle, at the front (+z)
+    assert middle == thor_rules
+
+
 def test_alfred_state_reset_quirk_is_a_switch():
     for quirk, expected in ((False, True), (True, False)):
         w = World(make_kitchen_scene(), alfred_state_reset=quirk)

@@ -25,7 +25,7 @@ import dataclasses
 import json
 import math
 import re
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -51,6 +51,8 @@ LARGE = ("CounterTop", "DiningTable", "CoffeeTable", "SideTable", "Shelf", "Sofa
          "Bed", "Desk", "Dresser", "BathtubBasin", "Ottoman", "Toilet")
 # Appliances whose objectId height is their base on the counter (a microwave's content sits above it).
 ON_COUNTER = ("Microwave", "CoffeeMachine", "Toaster")
+BASINS = ("SinkBasin", "BathtubBasin")
+MAX_SINK = 0.1  # m: an appliance this far into (or above) the counter under it stands on it
 GAZE_RANGE = (0.35, 1.2)  # m: how far ahead the agent's gaze point may lie
 NAV_ACTIONS = {"MoveAhead": None, "RotateLeft": -90, "RotateRight": 90, "LookUp": -15, "LookDown": 15}
 UNSEEN_SPLIT = "valid_unseen"
@@ -206,9 +208,11 @@ class FloorPlanEvidence:
         objectId's position) to the nearest known fixture of its class within `tol`, else a new one;
         its target's entry in `targets` names it."""
         for cls, xyz, held, oid in self.sources:
-            known = [f for f in self.fixtures.values() if f.cls == cls]
-            near = min(known, key=lambda f: math.dist(f.xyz, xyz), default=None)
-            f = near if near is not None and math.dist(near.xyz, xyz) <= tol else \
+            # a `Sink|..|SinkBasin` objectId has the sink's height, the planner's coordinate the basin's
+            axes = slice(None, None, 2) if cls in BASINS else slice(None)
+            dist = {f.object_id: math.dist(f.xyz[axes], xyz[axes]) for f in self.fixtures.values() if f.cls == cls}
+            near = self.fixtures[min(dist, key=dist.get)] if dist else None
+            f = near if near is not None and dist[near.object_id] <= tol else \
                 self.fixture(format_object_id(cls, *xyz), cls, xyz)
             f.holds.append(held)
             for t in [t for t in self.targets if t[3] is None and oid and
@@ -219,12 +223,22 @@ class FloorPlanEvidence:
 
 
 def _facing(fx: float, fz: float, touches) -> int:
-    """The yaw a fixture's front faces: towards where the agent stood to use it."""
+    """The yaw a fixture's front faces: against the way the agent looked when using it (THOR's
+    agent faces one of four directions, and faces a door or drawer front to open it); where as
+    many looks point two ways, towards where the agent stood."""
     if not touches:
         return 0
     ax = float(np.mean([p.x for p, _ in touches])) - fx
     az = float(np.mean([p.z for p, _ in touches])) - fz
-    return int(round(math.degrees(math.atan2(ax, az)) / 90)) % 4 * 90
+    norm = math.hypot(ax, az) or 1.0
+    looks = Counter((p.rotation + 180) % 360 for p, _ in touches)
+
+    def score(yaw: int) -> float:
+        t = math.radians(yaw)
+        towards = (math.sin(t) * ax + math.cos(t) * az) / norm
+        return looks[yaw] - looks[(yaw + 180) % 360] + 0.5 * towards
+
+    return max((0, 90, 180, 270), key=score)
 
 
 def _conflicts(box, cells_xz: np.ndarray, clearance: float = CLEARANCE) -> np.ndarray:
@@ -383,6 +397,21 @@ def _uncover(fixtures: list[SceneObject], items: list) -> None:
                 o.size = (bx1 - bx0, o.size[1], bz1 - bz0)
 
 
+def _stand_on_counters(fixtures: list[SceneObject]) -> None:
+    """An appliance's objectId height is its base, a counter's top comes from what rested on it:
+    where the two disagree by a few centimetres the appliance would sink into the counter (whose
+    top then hides what is put inside it), so it stands on the top under its centre."""
+    tops = [o for o in fixtures if o.object_type in LARGE and o.cls.receptacle and o.cls.holds == "top"]
+    for o in fixtures:
+        if o.object_type not in ON_COUNTER:
+            continue
+        x, y0, z = o.position
+        under = [t.box[4] for t in tops if footprint(t)[0] <= x <= footprint(t)[2]
+                 and footprint(t)[1] <= z <= footprint(t)[3] and abs(t.box[4] - y0) <= MAX_SINK]
+        if under:
+            o.position = (x, max(under), z)
+
+
 # Furniture whose rebuilt box may swallow the drawers and cabinets set into it.
 HOSTS = ("CounterTop", "Dresser", "Desk", "SideTable", "TVStand", "Shelf")
 
@@ -423,6 +452,7 @@ def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
     fixtures = [o for o in (fit_fixture(f, cells_alfred) for f in evidence.fixtures.values()) if o is not None]
     _carve_basins(fixtures)
     _uncover(fixtures, sorted(evidence.targets, key=lambda t: (t[:3], t[3] or "")))
+    _stand_on_counters(fixtures)
     _mount_fronts(fixtures)
     for o in fixtures:
         if o.object_type == "SinkBasin":  # the faucet's basin: ALFRED's `Sink|...|SinkBasin`
