@@ -12,6 +12,18 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
 
+# XLA's cheapest backend optimisation for every compile of the suite, subprocesses included: the
+# tests' models are tiny and compile-bound, and this compiles them about twice as fast. Set
+# before JAX starts its backend; `xla_flags` keeps it where a test sets flags of its own.
+FAST_COMPILE_FLAG = "--xla_backend_optimization_level=0"
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE_FLAG}".strip()
+
+
+def xla_flags(*flags: str) -> str:
+    """XLA_FLAGS for a subprocess: the suite's own flag plus `flags`."""
+    return " ".join([FAST_COMPILE_FLAG, *flags])
+
 
 def _alfred_archive() -> Path | None:
     """ALFRED's json_2.1.0 archive: $MOCA_ALFRED_JSON_ARCHIVE or ../shared/alfred beside the checkout."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from tests.conftest import xla_flags
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -88,7 +89,7 @@ def start(argv: list[str], processes: int, *, num_processes: list[int] | None = 
     procs = []
     for i in range(processes):
         proc_env = _env(env)
-        proc_env.pop("XLA_FLAGS", None)  # one CPU device per process
+        proc_env["XLA_FLAGS"] = xla_flags()  # one CPU device per process
         proc_env.update(JAX_COORDINATOR_ADDRESS=f"127.0.0.1:{port}",
                         JAX_NUM_PROCESSES=str((num_processes or [processes] * processes)[i]),
                         JAX_PROCESS_ID=str((ids or list(range(processes)))[i]))

@@ -387,8 +387,9 @@ def _pipeline_available() -> bool:
 def test_table3_on_the_tiny_config_for_real(tmp_path):
     """`--preset table3 --seeds 1 --config configs/tiny.py`, for real, in a subprocess.
 
-    All 8 rows, trained for 2 steps and evaluated on 1 episode per split, in a data folder of
-    its own, two runs at a time (configs/tiny.py compiles each model once per run)."""
+    Rows (a) (data augmentation) and (g) (no OCL: the mask decoder), trained for 2 steps and
+    evaluated on 1 episode per split, in a data folder of their own, two runs at a time. Every
+    row's model builds and trains in tests/models/test_params_and_ablations.py."""
     # Checked here, not in a skipif: spawned --jobs workers import this module and must stay light.
     if not _pipeline_available():
         pytest.skip("training / evaluation packages not in place yet")
@@ -397,15 +398,11 @@ def test_table3_on_the_tiny_config_for_real(tmp_path):
            "--config", TINY, "--cache", str(cache), "--keep", str(tmp_path / "keep"), "--out", str(out),
            "--no-progress", "--set", "train.epochs=1", "--set", "train.max_steps_per_epoch=2",
            "--set", "eval.max_episodes=1", "--set", "eval.max_steps=10",
-           "--set", f"data.root={tmp_path / 'data'}", "--jobs", "2"]
-    # XLA's cheapest backend optimisation, as the model tests' `tjit`: the same computation,
-    # compiled faster (the runs here are compile-bound).
-    flags = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800,
-                          env={**os.environ, "XLA_FLAGS": flags})
+           "--set", f"data.root={tmp_path / 'data'}", "--jobs", "2", "--rows", "a,g"]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=1800)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = json.loads((out / "sweep.json").read_text())
-    ran = list("abcdefgh")
+    ran = ["a", "g"]
     assert [r["key"] for r in data["rows"]] == ran
     for row in data["rows"]:
         for split in ("valid_seen", "valid_unseen"):

@@ -16,7 +16,6 @@ from moca_jax.models.layers import dropout_multipliers
 from moca_jax.training.losses import compute_losses
 from moca_jax.training.step import init_params
 from tests.conftest import CONFIGS
-from tests.models.util import tjit
 
 VOCAB, HW, C = 40, 3, 8
 B, T, LG, LI = 3, 7, 4, 6
@@ -53,11 +52,11 @@ class Setup:
     def __init__(self, cfg):
         self.cfg = cfg
         self.model = build_model(cfg.model, VOCAB, train=False)
-        self.params = tjit(lambda b: init_params(self.model, b, seed=0))(_make_batch())
-        self.apply = tjit(lambda p, b: self.model.apply({"params": p}, b))
-        self.encode = tjit(lambda p, b: self.model.apply({"params": p}, b,
+        self.params = jax.jit(lambda b: init_params(self.model, b, seed=0))(_make_batch())
+        self.apply = jax.jit(lambda p, b: self.model.apply({"params": p}, b))
+        self.encode = jax.jit(lambda p, b: self.model.apply({"params": p}, b,
                                                             method=self.model.encode))
-        self.decode_step = tjit(lambda p, e, c, f, a: self.model.apply(
+        self.decode_step = jax.jit(lambda p, e, c, f, a: self.model.apply(
             {"params": p}, e, c, f, a, method=self.model.decode_step))
 
 
@@ -126,8 +125,8 @@ def test_bilstm_packed_semantics():
     rng = np.random.default_rng(0)
     emb = jnp.asarray(rng.standard_normal((2, 5, 4)), jnp.float32)
     lengths = jnp.asarray([5, 3])
-    variables = tjit(enc.init)(jax.random.key(0), emb, lengths)
-    apply = tjit(lambda e, n: enc.apply(variables, e, n)[0])
+    variables = jax.jit(enc.init)(jax.random.key(0), emb, lengths)
+    apply = jax.jit(lambda e, n: enc.apply(variables, e, n)[0])
     out = apply(emb, lengths)
     longer = jnp.concatenate([emb, jnp.asarray(rng.standard_normal((2, 4, 4)), jnp.float32)], 1)
     out2 = apply(longer, lengths)
@@ -148,7 +147,7 @@ def test_padded_steps_get_zero_gradient(faithful):
                           rngs={"dropout": jax.random.key(1)})
         return compute_losses(out, batch, cfg)[0]
 
-    g = np.asarray(tjit(jax.grad(loss))(jnp.asarray(batch["frames"])))
+    g = np.asarray(jax.jit(jax.grad(loss))(jnp.asarray(batch["frames"])))
     for b, n in enumerate(batch["length"]):
         assert np.all(g[b, n:] == 0.0), f"sample {b}: padded steps got gradient"
         assert np.any(g[b, :n] != 0.0)

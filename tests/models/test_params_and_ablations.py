@@ -16,7 +16,6 @@ from moca_jax.models.moca import language_projected, upgrade_params
 from moca_jax.training.losses import compute_losses, step_masks, weighted_mask_bce
 from moca_jax.training.step import init_params, loss_and_grads
 from tests.conftest import CONFIGS
-from tests.models.util import tjit
 
 # MOCA's PyTorch model with a 2,360-word vocabulary: 26,743,401 used parameters.
 # torch's LSTMs keep two biases (b_ih, b_hh) whose sum is all that matters; here each LSTM has
@@ -90,7 +89,7 @@ def test_ablation_builds_and_trains(name):
     model = build_model(cfg.model, 30, train=True)
     batch = random_batch(1, B=2, T=5, Lg=3, Li=4, vocab_size=30, hw=3, C=8,
                          mask_size=None if cfg.model.ocl else cfg.model.mask_size)
-    fn = tjit(lambda b: loss_and_grads(model, cfg)(init_params(model, b, 0), b,
+    fn = jax.jit(lambda b: loss_and_grads(model, cfg)(init_params(model, b, 0), b,
                                                       {"dropout": jax.random.key(0)}))
     (loss, metrics), grads = fn(batch)
     assert np.isfinite(float(loss))
@@ -119,7 +118,7 @@ def test_mask_loss_on_packed_interaction_steps_equals_every_step():
     _, interact, _ = step_masks(batch)
     assert batch["mask_steps"].shape[1] == 8 and np.sum(interact, 1).tolist() == [3, 5, 8]
     params = init_params(model, batch, 0)
-    apply = tjit(lambda p, b: model.apply({"params": p}, b))
+    apply = jax.jit(lambda p, b: model.apply({"params": p}, b))
     _, metrics = compute_losses(apply(params, batch), batch, cfg)
     # The same model decoding all T steps, against the unpacked gold masks.
     every = dict(batch, mask_steps=np.tile(np.arange(T, dtype=np.int32), (3, 1)))
@@ -143,7 +142,7 @@ def test_bfloat16_matmuls_train_close_to_float32_and_act_in_float32():
         cfg = load_config(CONFIGS / "tiny.py", [f"model.matmul_dtype={dt}"])
         model = build_model(cfg.model, 30, train=True)
         params = params if params is not None else init_params(model, batch, 0)
-        (loss, _), grads = tjit(lambda p, b: loss_and_grads(model, cfg)(  # noqa: B023 (traced here)
+        (loss, _), grads = jax.jit(lambda p, b: loss_and_grads(model, cfg)(  # noqa: B023 (traced here)
             p, b, {"dropout": jax.random.key(0)}))(params, batch)
         results[dt] = float(loss), jax.tree_util.tree_leaves(grads)
         agent = build_model(cfg.model, 30, train=False)
@@ -165,10 +164,11 @@ def test_subpixel_transposed_conv_equals_flax_conv_transpose():
         params = ref.init(jax.random.key(0), x)
         ours = UpConv2x(6)
         assert jax.tree.map(np.shape, ours.init(jax.random.key(0), x)) == jax.tree.map(np.shape, params)
-        np.testing.assert_allclose(ours.apply(params, x), ref.apply(params, x), rtol=1e-5, atol=1e-5)
-        assert ours.apply(params, x).shape == (shape[0], 2 * shape[1], 2 * shape[2], 6)
-        g_ours, g_ref = (jax.grad(lambda p, xs, m=m: (m.apply(p, xs) ** 2 * jnp.arange(6)).sum(),
-                                  argnums=(0, 1))(params, x) for m in (ours, ref))
+        y_ours, y_ref = jax.jit(ours.apply)(params, x), jax.jit(ref.apply)(params, x)
+        np.testing.assert_allclose(y_ours, y_ref, rtol=1e-5, atol=1e-5)
+        assert y_ours.shape == (shape[0], 2 * shape[1], 2 * shape[2], 6)
+        g_ours, g_ref = (jax.jit(jax.grad(lambda p, xs, m=m: (m.apply(p, xs) ** 2 * jnp.arange(6)).sum(),
+                                          argnums=(0, 1)))(params, x) for m in (ours, ref))
         for a, b in zip(jax.tree.leaves(g_ours), jax.tree.leaves(g_ref)):
             np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
     with pytest.raises(ValueError, match="ConvTranspose2d"):

@@ -2,6 +2,7 @@ import os
 
 import pytest
 
+from tests.conftest import xla_flags
 from moca_jax.training import loop
 
 from tests.multiprocess import gloo_available
@@ -28,7 +29,7 @@ def four_devices(request, tmp_path_factory, _shared_compilation_cache):
         return
     tmp = tmp_path_factory.mktemp("four_devices")
     proc = start_script(FOUR_DEVICES.replace("sys.argv[1]", repr(str(tmp))),
-                        {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"})
+                        {"XLA_FLAGS": xla_flags("--xla_force_host_platform_device_count=4")})
     yield proc, tmp
     if proc.poll() is None:
         proc.kill()

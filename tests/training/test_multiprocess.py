@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from moca_jax.training.checkpoints import read_metrics
+from tests.conftest import xla_flags
 from tests.multiprocess import check_ok, finish, needs_gloo, start, start_one
 
 from .helpers import assert_same_losses, latest_checkpoint, make_tiny_overrides
@@ -41,7 +42,8 @@ class BackgroundRuns:
 
     def __init__(self, tmp_path):
         self.tmp_path, self.killed, self._stopped = tmp_path, [], False
-        self.ref = start_one(_train(tmp_path, "ref"), env={"XLA_FLAGS": "--xla_force_host_platform_device_count=2"})
+        self.ref = start_one(_train(tmp_path, "ref"),
+                             env={"XLA_FLAGS": xla_flags("--xla_force_host_platform_device_count=2")})
         self._thread = threading.Thread(target=self._start_killed_run, daemon=True)
         self._thread.start()
 

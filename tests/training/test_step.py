@@ -15,7 +15,6 @@ from moca_jax.models.fake_batch import random_batch
 from moca_jax.training.step import (TrainState, init_params, loss_and_grads, lr_schedule,
                                     make_eval_step, make_optimizer, make_train_step)
 from tests.conftest import CONFIGS
-from tests.models.util import tjit
 
 VOCAB = 30
 
@@ -35,10 +34,10 @@ class Run:
         self.model = build_model(self.cfg.model, VOCAB)
         self.batch = _make_batch()
         self.tx = make_optimizer(self.cfg.train, steps_per_epoch=100)
-        params = tjit(lambda b: init_params(self.model, b, 0))(self.batch)
+        params = jax.jit(lambda b: init_params(self.model, b, 0))(self.batch)
         self.state = TrainState.create(params, self.tx)
-        self.step = tjit(make_train_step(self.model, self.tx, self.cfg))
-        self.eval = tjit(make_eval_step(self.model, self.cfg))
+        self.step = jax.jit(make_train_step(self.model, self.tx, self.cfg))
+        self.eval = jax.jit(make_eval_step(self.model, self.cfg))
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +80,7 @@ def test_deferred_gradients_equal_plain_autodiff():
     rngs = {"dropout": jax.random.key(7)}
     variants = [(path, deferred) for path in ("direct", "projected") for deferred in (False, True)]
 
-    @tjit
+    @jax.jit
     def all_variants(batch):
         params = init_params(model, batch, 0)
         return [loss_and_grads(model.clone(lang_path=path), cfg, deferred_grads=deferred)(
