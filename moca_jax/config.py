@@ -270,6 +270,9 @@ class EvalConfig:
     # Order among detections of equal score (moca_jax.agent.ocl): 'first' = the generator's
     # order (MOCA's argmax), 'area' = the largest mask (oracle instances all score 1.0).
     tie_break: str = "first"
+    # The class OCL looks for (moca_jax.agent.ocl.choose_class): 'argmax' = the IPM's most probable
+    # class (MOCA); 'visible' = its most probable class among those the mask generator detects.
+    class_choice: str = "argmax"
     # Obstruction evasion: 'code' (pixel-identical frame after MoveAhead), 'paper'
     # (feature distance < oe_epsilon), or 'off'.
     oe: str = "code"
@@ -451,6 +454,7 @@ _CHOICES = {
     "eval.mask_generator": ("learned", "oracle", "precomputed"),
     "eval.oe": ("code", "paper", "off"),
     "eval.tie_break": ("first", "area"),
+    "eval.class_choice": ("argmax", "visible"),
     "eval.oe_feed": ("predicted", "executed"),
     "eval.subgoal_oe_feed": ("predicted", "executed"),
     "model.matmul_dtype": ("float32", "bfloat16"),
@@ -464,7 +468,8 @@ _CHOICES = {
 LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode": "resnet",
                               "perception.semantic_grid": 7, "perception.semantic_scale": 20.0,
                               "train.tensorboard": False, "train.loss_norm": "batch",
-                              "eval.mask_shape": "instance", "data.max_valid_annotations": 0,
+                              "eval.mask_shape": "instance", "eval.class_choice": "argmax",
+                              "data.max_valid_annotations": 0,
                               "data.length_grouping": 0, "data.alfred_root": "",
                               "data.alfred_trajectories": {"train": 0, "valid_seen": 0, "valid_unseen": 0}}
 

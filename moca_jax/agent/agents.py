@@ -22,7 +22,8 @@ from moca_jax.alfred_spec import (ACTION_TO_ID, ACTION_VOCAB, CLASSES, FRAME_SIZ
                                   class_id, class_label_from_object_id,
                                   MAX_SUBGOALS, STOP, has_interaction)
 from moca_jax.agent import evasion
-from moca_jax.agent.ocl import IAState, empty_mask, predicted_mask, select_instance, shaped_mask
+from moca_jax.agent.ocl import (IAState, choose_class, empty_mask, predicted_mask, select_instance,
+                                shaped_mask)
 from moca_jax.data import rle
 
 
@@ -223,8 +224,8 @@ GO = -1  # prev_action id of the first step: the learned `go` vector (contracts 
 class ModelAgent:
     """MOCA's inference: greedy action, OE, and OCL + IA at interactions.
 
-    `eval_cfg` is the EvalConfig (oe, oe_epsilon, oe_feed, ia, tie_break, mask_shape,
-    mask_threshold); `ocl` is
+    `eval_cfg` is the EvalConfig (oe, oe_epsilon, oe_feed, ia, tie_break, class_choice,
+    mask_shape, mask_threshold); `ocl` is
     model.ocl; `mask_generator(obs) -> list[Detection]`; `oe_feed` may be overridden (the
     subgoal evaluation feeds the executed action, as eval_subgoals.py does).
     """
@@ -298,8 +299,8 @@ class ModelAgent:
             return decision
         hw = _frame_hw(obs)
         if self.ocl:
-            pred_class = int(np.argmax(np.asarray(out.class_logits[i])))
             detections = self.mask_generator(obs)
+            pred_class = choose_class(out.class_logits[i], detections, self.cfg.class_choice)
             chosen, self.ia[i] = select_instance(detections, pred_class, self.ia[i], ia=self.cfg.ia,
                                                  tie_break=self.cfg.tie_break,
                                                  mask_shape=self.cfg.mask_shape)

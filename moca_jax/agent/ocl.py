@@ -26,6 +26,11 @@ that are non-zero over about their whole box, ALFRED's va_interact takes np.nonz
 and instance association takes the centre of those same pixels. So with 'box' the centres are
 the boxes' centres too, and a box can select a receptacle or a neighbour behind a thin object.
 
+The class looked for (`eval.class_choice`): 'argmax', MOCA's, is the IPM's most probable class;
+'visible' is its most probable class among the detections' classes (the argmax when nothing is
+detected). A class that nothing in view has cannot be interacted with, and a policy that names
+one fails the interaction, stays, and names it again until the episode's failure limit.
+
 A class with no instance gives no mask: the caller counts a failed interaction and sends
 an empty mask, which the env fails ("Bad interact mask"), as MOCA's zeros(300, 300) does.
 
@@ -68,6 +73,19 @@ def mask_center(mask: np.ndarray) -> np.ndarray:
 
 TIE_BREAKS = ("area", "first")
 MASK_SHAPES = ("instance", "box")
+CLASS_CHOICES = ("argmax", "visible")
+
+
+def choose_class(class_logits: np.ndarray, detections: Sequence[DetectionLike],
+                 class_choice: str = "argmax") -> int:
+    """The class OCL looks for among `detections` (module docstring: `eval.class_choice`)."""
+    if class_choice not in CLASS_CHOICES:
+        raise ValueError(f"eval.class_choice is {class_choice!r}; expected one of {', '.join(CLASS_CHOICES)}")
+    logits = np.asarray(class_logits, np.float64)
+    visible = sorted({int(d.class_id) for d in detections})
+    if class_choice == "argmax" or not visible:
+        return int(np.argmax(logits))
+    return visible[int(np.argmax(logits[visible]))]
 
 
 def shaped_mask(mask: np.ndarray, mask_shape: str = "instance") -> np.ndarray:

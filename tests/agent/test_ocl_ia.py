@@ -5,7 +5,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from moca_jax.agent.ocl import IAState, mask_center, predicted_mask, select_instance, shaped_mask
+from moca_jax.agent.ocl import (IAState, choose_class, mask_center, predicted_mask, select_instance,
+                                shaped_mask)
 from moca_jax.alfred_spec import CLASS_TO_ID
 from moca_jax.env import World
 
@@ -72,6 +73,18 @@ def test_no_instance_of_class_leaves_state_unchanged():
     chosen, new = select_instance([Det(9, _make_box(0, 2, 0, 2), 0.9)], 5, state)
     assert chosen is None
     assert new.prev_class == 5 and np.all(new.prev_center == [3.0, 4.0])
+
+
+def test_class_choice_visible_takes_the_most_probable_detected_class():
+    logits = np.full(12, -5.0)
+    logits[9], logits[7], logits[5] = 3.0, 1.0, 2.0  # the argmax, 9, is not in view
+    dets = [Det(7, _make_box(0, 4, 0, 4), 0.9), Det(5, _make_box(8, 12, 8, 12), 0.2)]
+    assert choose_class(logits, dets) == choose_class(logits, dets, "argmax") == 9
+    assert choose_class(logits, dets, "visible") == 5  # by the IPM's logits, not detection scores
+    assert choose_class(logits, dets + [Det(9, _make_box(0, 2, 0, 2), 0.1)], "visible") == 9
+    assert choose_class(logits, [], "visible") == 9  # nothing in view: the argmax
+    with pytest.raises(ValueError, match="eval.class_choice"):
+        choose_class(logits, dets, "nearest")
 
 
 def test_predicted_mask_thresholds_sigmoid_at_frame_size():

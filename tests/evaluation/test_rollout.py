@@ -94,9 +94,10 @@ def _oracle(obs):
     return [Det(CLASS_TO_ID[c], np.asarray(obs.instances) == i, 1.0) for i, (_, c) in obs.objects.items()]
 
 
-def _run_model(scripts, cfg=None, mask_generator=_oracle, max_steps=20, max_fails=10, plan=PLAN):
+def _run_model(scripts, cfg=None, mask_generator=_oracle, max_steps=20, max_fails=10, plan=PLAN,
+               class_name="Apple"):
     eps = [Episode(make_traj(t, plan, high=HIGH), 0, t) for t in scripts]
-    policy = ScriptedPolicy(scripts)
+    policy = ScriptedPolicy(scripts, class_name)
     agent = ModelAgent(policy, mask_generator, cfg or EvalConfig())
     recs = run_group([FakeEnv() for _ in eps], agent, eps, split="s", max_steps=max_steps, max_fails=max_fails)
     return {r["task"]: r for r in recs}, policy
@@ -117,6 +118,16 @@ def test_model_agent_no_instance_is_a_failed_interaction_and_max_fails_ends():
     assert r["no_instance"] == 10 and r["fails"] == 10 and r["end_reason"] == "max_fails"
     # MOCA's eval_task.py breaks on the 10th failure before `t += 1`: 2 moves + 9 failures
     assert r["steps"] == 11 and len(r["actions"]) == 12
+
+
+def test_class_choice_visible_interacts_with_the_most_probable_class_in_view():
+    """The policy names a Tomato, which is not in view (the fake env shows an Apple and a Mug):
+    MOCA's argmax fails every interaction; 'visible' takes the most probable class in view."""
+    good = [a for a, _ in PLAN] + ["<<stop>>"]
+    recs, _ = _run_model({"t": good}, class_name="Tomato")
+    assert not recs["t"]["success"] and recs["t"]["no_instance"] == 2
+    recs, _ = _run_model({"t": good}, EvalConfig(class_choice="visible"), class_name="Tomato")
+    assert recs["t"]["no_instance"] == 0 and recs["t"]["fails"] == 0
 
 
 def test_the_failure_that_reaches_max_fails_is_no_step():
