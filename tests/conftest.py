@@ -14,15 +14,16 @@ CONFIGS = REPO / "configs"
 
 # XLA's cheapest backend optimisation for every compile of the suite, subprocesses included: the
 # tests' models are tiny and compile-bound, and this compiles them about twice as fast. Set
-# before JAX starts its backend; `xla_flags` keeps it where a test sets flags of its own.
-FAST_COMPILE_FLAG = "--xla_backend_optimization_level=0"
+# before JAX starts its backend (an optimisation level set by the caller is kept); `xla_flags`
+# keeps the suite's flags where a test sets flags of its own.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE_FLAG}".strip()
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_backend_optimization_level=0".strip()
+SUITE_XLA_FLAGS = os.environ["XLA_FLAGS"]
 
 
 def xla_flags(*flags: str) -> str:
-    """XLA_FLAGS for a subprocess: the suite's own flag plus `flags`."""
-    return " ".join([FAST_COMPILE_FLAG, *flags])
+    """XLA_FLAGS for a subprocess: the suite's own plus `flags`."""
+    return " ".join([SUITE_XLA_FLAGS, *flags])
 
 
 def _alfred_archive() -> Path | None:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
 from tests.conftest import xla_flags
 
 REPO = Path(__file__).resolve().parents[1]

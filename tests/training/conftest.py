@@ -2,9 +2,9 @@ import os
 
 import pytest
 
-from tests.conftest import xla_flags
 from moca_jax.training import loop
 
+from tests.conftest import xla_flags
 from tests.multiprocess import gloo_available
 
 from .helpers import REFERENCE_OVERRIDES, make_synthetic_prepared, make_tiny_config, start_script

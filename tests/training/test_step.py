@@ -34,7 +34,7 @@ class Run:
         self.model = build_model(self.cfg.model, VOCAB)
         self.batch = _make_batch()
         self.tx = make_optimizer(self.cfg.train, steps_per_epoch=100)
-        params = jax.jit(lambda b: init_params(self.model, b, 0))(self.batch)
+        params = init_params(self.model, self.batch, 0)
         self.state = TrainState.create(params, self.tx)
         self.step = jax.jit(make_train_step(self.model, self.tx, self.cfg))
         self.eval = jax.jit(make_eval_step(self.model, self.cfg))

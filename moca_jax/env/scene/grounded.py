@@ -401,13 +401,14 @@ def _stand_on_counters(fixtures: list[SceneObject]) -> None:
     """An appliance's objectId height is its base, a counter's top comes from what rested on it:
     where the two disagree by a few centimetres the appliance would sink into the counter (whose
     top then hides what is put inside it), so it stands on the top under its centre."""
-    tops = [o for o in fixtures if o.object_type in LARGE and o.cls.receptacle and o.cls.holds == "top"]
+    tops = [(footprint(o), o.box[4]) for o in fixtures
+            if o.object_type in LARGE and o.cls.receptacle and o.cls.holds == "top"]
     for o in fixtures:
         if o.object_type not in ON_COUNTER:
             continue
         x, y0, z = o.position
-        under = [t.box[4] for t in tops if footprint(t)[0] <= x <= footprint(t)[2]
-                 and footprint(t)[1] <= z <= footprint(t)[3] and abs(t.box[4] - y0) <= MAX_SINK]
+        under = [top for (x0, z0, x1, z1), top in tops
+                 if x0 <= x <= x1 and z0 <= z <= z1 and abs(top - y0) <= MAX_SINK]
         if under:
             o.position = (x, max(under), z)
 
