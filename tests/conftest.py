@@ -21,6 +21,19 @@ if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
 SUITE_XLA_FLAGS = os.environ["XLA_FLAGS"]
 
 
+# The training tests' session fixtures that train a reference run or start background runs.
+SHARED_TRAINING_FIXTURES = {"uninterrupted", "four_devices", "multiprocess_runs"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """With pytest-xdist (`-n 2`; `--dist loadgroup` is in pyproject.toml): the tests that use the
+    shared training fixtures go to one worker, so each fixture runs once; every other test goes to
+    whichever worker is free."""
+    for item in items:
+        if SHARED_TRAINING_FIXTURES & set(item.fixturenames):
+            item.add_marker(pytest.mark.xdist_group("shared_training_runs"))
+
+
 def xla_flags(*flags: str) -> str:
     """XLA_FLAGS for a subprocess: the suite's own plus `flags`."""
     return " ".join([SUITE_XLA_FLAGS, *flags])

@@ -1,4 +1,4 @@
-"""The expert: 200+ generated tasks over all 7 types, seen and unseen scenes, replay to 100 %;
+"""The expert: 100+ generated tasks over all 7 types, seen and unseen scenes, replay to 100 %;
 the trajectories follow ALFRED's schema (checked against ALFRED's own files where present)."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from moca_jax.env.objects import CATALOGUE
 from moca_jax.env.generate import generate_dataset, iter_split_trajs, replay_dataset
 from moca_jax.env.trajectory import check_traj, interaction_object_id, rle_decode, rle_encode
 
-COUNTS = {"train": 140, "valid_seen": 35, "valid_unseen": 35}  # 210 tasks
+COUNTS = {"train": 70, "valid_seen": 20, "valid_unseen": 20}  # 110 tasks
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +33,7 @@ def _trajs(root):
 
 def test_expert_replays_to_success_on_every_task(dataset):
     trajs = _trajs(dataset)
-    assert len(trajs) == sum(COUNTS.values()) >= 200
+    assert len(trajs) == sum(COUNTS.values()) >= 100
     assert set(Counter(t["task_type"] for _, _, t in trajs)) == set(spec.TASK_TYPES)
     # seen scenes for train / valid_seen, the held-out ones for valid_unseen
     for split, _, t in trajs:

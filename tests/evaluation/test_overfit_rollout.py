@@ -37,7 +37,8 @@ from moca_jax.training import step as step_lib
 
 from tests.conftest import CONFIGS
 
-STEPS = 250
+MAX_STEPS = 400  # it reproduces every sample after about 140
+CHECK_EVERY = 10
 MAX_LEN = 40  # the shorter trajectories only: a short scan keeps the test fast
 
 
@@ -83,13 +84,27 @@ def overfit(tmp_path_factory):
     tx = step_lib.make_optimizer(cfg.train, 1)
     state = step_lib.TrainState.create(_init_params(model, jb, cfg.train.seed), tx)
     train_step = jax.jit(step_lib.make_train_step(model, tx, cfg), donate_argnums=(0,))
-    key = jax.random.key(0)
-    for _ in range(STEPS):
-        state, _m = train_step(state, jb, key)
-    params = jax.device_get(state.params)
     # teacher-forced predictions (the model's own argmax fed back, as in training)
-    out = build_model(cfg.model, prep.vocab_size, train=False).apply({"params": params}, jb)
+    eval_model = build_model(cfg.model, prep.vocab_size, train=False)
+    predict = jax.jit(lambda p, b: eval_model.apply({"params": p}, b))
+    key = jax.random.key(0)
+    for step in range(1, MAX_STEPS + 1):
+        state, _m = train_step(state, jb, key)
+        if step % CHECK_EVERY == 0 or step == MAX_STEPS:
+            # trained until every sample is reproduced (or MAX_STEPS), not for a fixed count
+            params = jax.device_get(state.params)
+            out = jax.device_get(predict(params, jb))
+            if _reproduced(batch, out).all():
+                break
     return cfg, prep, samples, batch, params, out
+
+
+def _reproduced(batch, out) -> np.ndarray:
+    """Per sample: every teacher-forced action and interaction class is the expert's."""
+    steps = np.arange(batch["actions"].shape[1])[None] < batch["length"][:, None]
+    act_ok = (np.argmax(np.asarray(out["action_logits"]), -1) == batch["actions"]) | ~steps
+    cls_ok = (np.argmax(np.asarray(out["class_logits"]), -1) == batch["classes"]) | ~batch["interact"]
+    return act_ok.all(1) & cls_ok.all(1)
 
 
 def test_overfit_model_completes_its_training_tasks(overfit):
@@ -102,10 +117,7 @@ def test_overfit_model_completes_its_training_tasks(overfit):
     episodes = [Episode(load_traj(root, "train", t), r, t) for t, r in entries]
 
     L = batch["length"]
-    steps = np.arange(batch["actions"].shape[1])[None] < L[:, None]
-    act_ok = (np.argmax(np.asarray(out["action_logits"]), -1) == batch["actions"]) | ~steps
-    cls_ok = (np.argmax(np.asarray(out["class_logits"]), -1) == batch["classes"]) | ~batch["interact"]
-    perfect = act_ok.all(1) & cls_ok.all(1)
+    perfect = _reproduced(batch, out)
 
     def rollout(agent):
         envs = [Env(frame_size=cfg.env.frame_size) for _ in episodes]

@@ -37,7 +37,7 @@ def four_devices(request, tmp_path_factory, _shared_compilation_cache):
 
 
 @pytest.fixture(scope="session")
-def uninterrupted(tmp_path_factory, four_devices):
+def uninterrupted(tmp_path_factory, four_devices, _start_multiprocess_runs):
     """The reference: the tiny model on synthetic data, 2 epochs of 4 steps, never stopped.
     Runs in the same process reuse its compiled steps (loop's step cache)."""
     tmp = tmp_path_factory.mktemp("uninterrupted")
@@ -46,9 +46,10 @@ def uninterrupted(tmp_path_factory, four_devices):
     return cfg, run
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(scope="session")
 def _start_multiprocess_runs(request, tmp_path_factory, _shared_compilation_cache):
-    """test_multiprocess's first runs, started with the first training test (BackgroundRuns)."""
+    """test_multiprocess's first runs, started with the reference run (BackgroundRuns): in the
+    worker that runs the tests of the shared fixtures (tests/conftest.py groups them)."""
     if not gloo_available() or not any("test_two_processes_equal" in item.nodeid for item in request.session.items):
         yield None
         return
