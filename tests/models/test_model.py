@@ -55,7 +55,7 @@ class Setup:
         self.params = init_params(self.model, _make_batch(), seed=0)
         self.apply = jax.jit(lambda p, b: self.model.apply({"params": p}, b))
         self.encode = jax.jit(lambda p, b: self.model.apply({"params": p}, b,
-                                                               method=self.model.encode))
+                                                            method=self.model.encode))
         self.decode_step = jax.jit(lambda p, e, c, f, a: self.model.apply(
             {"params": p}, e, c, f, a, method=self.model.decode_step))
 

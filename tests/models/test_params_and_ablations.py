@@ -90,7 +90,7 @@ def test_ablation_builds_and_trains(name):
     batch = random_batch(1, B=2, T=5, Lg=3, Li=4, vocab_size=30, hw=3, C=8,
                          mask_size=None if cfg.model.ocl else cfg.model.mask_size)
     fn = jax.jit(lambda b: loss_and_grads(model, cfg)(init_params(model, b, 0), b,
-                                                         {"dropout": jax.random.key(0)}))
+                                                      {"dropout": jax.random.key(0)}))
     (loss, metrics), grads = fn(batch)
     assert np.isfinite(float(loss))
     leaves = jax.tree_util.tree_leaves(grads)

@@ -37,8 +37,9 @@ DISTRIBUTED = ["--distributed", "--distributed-timeout", "120"]
 class BackgroundRuns:
     """The reference (1 process, 2 forced devices), then the first 2-process run, killed after
     step KILL_AT. conftest starts them with the reference run of the shared training fixtures,
-    so that they compile beside the other tests (CI time). The 2-process run starts once the reference has finished: its
-    process 0 then finds the compiled steps in the shared cache (process 1 compiles anyway)."""
+    so that they compile beside the other tests (CI time). The 2-process run starts once the
+    reference has finished: its process 0 then finds the compiled steps in the shared cache
+    (process 1 compiles anyway)."""
 
     def __init__(self, tmp_path):
         self.tmp_path, self.killed, self._stopped = tmp_path, [], False
