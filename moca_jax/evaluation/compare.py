@@ -1,0 +1,292 @@
+"""Two evaluations of the same episodes, compared episode by episode.
+
+    python -m moca_jax.evaluation.compare runs/cpu/eval runs/cpu/eval_visible
+
+Each side is an output folder of `evaluate.py` (its `<split>.jsonl` logs, and `<split>.subgoals.jsonl`
+for subgoal evaluations). The episodes both sides ran are paired by (task, repeat_idx[, subgoal_idx]),
+and the difference of their success rates gets the paired Agresti-Min interval
+(`sweep.stats.paired_proportion_difference_interval`): it counts only the episodes one side
+completed and the other did not, so it is much narrower than comparing two independent rates. It
+holds the evaluation's sampling noise over these episodes, not the training seed's: two trainings
+of one config differ by more.
+
+Besides Task SR it prints the goal-condition rates, how the episodes ended (STOP, max_fails,
+max_steps, error), the failed actions and those that named a class with no instance in view, per
+split, pooled over the splits, and per task (or subgoal) type, and the evaluation settings in which
+the two sides differ (from their eval_meta.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from moca_jax.evaluation.runner import META_FILE
+from moca_jax.evaluation.store import ResultsLogError, SplitLogs
+from moca_jax.sweep.stats import paired_proportion_difference_interval
+from moca_jax.util import format_table, write_json
+
+END_REASONS = ("stop", "max_fails", "max_steps", "subgoal", "error")
+
+
+class CompareError(ValueError):
+    """Two evaluation folders that cannot be compared: the message names the folder or log."""
+
+
+@dataclass
+class Side:
+    """One side's totals over the paired episodes."""
+    successes: int = 0
+    goal_conditions_met: int = 0
+    goal_conditions_total: int = 0
+    fails: int = 0
+    no_instance: int = 0
+    endings: dict[str, int] = field(default_factory=dict)
+
+    def add(self, record: dict) -> None:
+        self.successes += bool(record.get("success"))
+        self.goal_conditions_met += int(record.get("goal_conditions_met", 0))
+        self.goal_conditions_total += int(record.get("goal_conditions_total", 0))
+        self.fails += int(record.get("fails", 0))
+        self.no_instance += int(record.get("no_instance", 0))
+        reason = record.get("end_reason") or "unknown"
+        self.endings[reason] = self.endings.get(reason, 0) + 1
+
+    def merge(self, other: Side) -> None:
+        self.successes += other.successes
+        self.goal_conditions_met += other.goal_conditions_met
+        self.goal_conditions_total += other.goal_conditions_total
+        self.fails += other.fails
+        self.no_instance += other.no_instance
+        self.endings = dict(Counter(self.endings) + Counter(other.endings))
+
+    @property
+    def goal_condition_rate(self) -> float | None:
+        return self.goal_conditions_met / self.goal_conditions_total if self.goal_conditions_total else None
+
+
+@dataclass
+class Paired:
+    """A and B over the same `episodes`: `gained` succeeded in B only, `lost` in A only."""
+    name: str
+    episodes: int = 0
+    gained: int = 0
+    lost: int = 0
+    a: Side = field(default_factory=Side)
+    b: Side = field(default_factory=Side)
+    only_in_a: int = 0  # episodes one side ran and the other did not (an unfinished evaluation)
+    only_in_b: int = 0
+
+    def add(self, ra: dict, rb: dict) -> None:
+        self.episodes += 1
+        self.a.add(ra)
+        self.b.add(rb)
+        sa, sb = bool(ra.get("success")), bool(rb.get("success"))
+        self.gained += sb and not sa
+        self.lost += sa and not sb
+
+    def merge(self, other: Paired) -> None:
+        self.episodes += other.episodes
+        self.gained += other.gained
+        self.lost += other.lost
+        self.a.merge(other.a)
+        self.b.merge(other.b)
+        self.only_in_a += other.only_in_a
+        self.only_in_b += other.only_in_b
+
+    def difference(self, confidence: float = 0.95) -> tuple[float, float] | None:
+        """(B's success rate minus A's, half-width of the paired interval); None without episodes."""
+        if not self.episodes:
+            return None
+        return paired_proportion_difference_interval(self.gained, self.lost, self.episodes, confidence)
+
+
+@dataclass
+class Comparison:
+    a_dir: str
+    b_dir: str
+    confidence: float
+    logs: list[Paired]  # one per compared log (`<split>` or `<split>.subgoals`)
+    pooled: Paired | None  # the task logs (not the subgoal ones) together, when there are several
+    by_type: dict[str, list[Paired]]  # per log: per task type, or per subgoal type
+    settings: dict[str, tuple]  # eval_meta.json keys whose values differ: key -> (A's, B's)
+
+
+def log_names(eval_dir: Path) -> list[str]:
+    """The logs an evaluation folder holds: `valid_seen`, `valid_seen.subgoals`, ... (the
+    `.part<i>` files of a multi-process evaluation belong to their log)."""
+    names = {p.name[: -len(".jsonl")] for p in eval_dir.glob("*.jsonl")}
+    return sorted(n for n in names if ".part" not in n)
+
+
+def _load(eval_dir: Path, name: str) -> dict[tuple, dict]:
+    try:
+        records = SplitLogs(eval_dir, name).load()
+    except ResultsLogError as e:
+        raise CompareError(str(e)) from None
+    if not records:
+        raise CompareError(f"{eval_dir}: no episodes in {name}.jsonl (name a split this evaluation ran)")
+    return records
+
+
+def _settings_differences(a_dir: Path, b_dir: Path) -> dict[str, tuple]:
+    def flat(eval_dir: Path) -> dict:
+        path = eval_dir / META_FILE
+        if not path.exists():
+            return {}
+        try:
+            meta = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise CompareError(f"{path}: not JSON ({e})") from None
+        out = {k: v for k, v in meta.items() if k != "eval"}
+        out.update({f"eval.{k}": v for k, v in (meta.get("eval") or {}).items()})
+        return out
+
+    fa, fb = flat(a_dir), flat(b_dir)
+    return {k: (fa.get(k), fb.get(k)) for k in sorted(set(fa) | set(fb)) if fa.get(k) != fb.get(k)}
+
+
+def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, splits: Sequence[str] = (),
+            confidence: float = 0.95) -> Comparison:
+    """Pair the episodes of the logs both folders hold (or those of `splits`, each a split name
+    such as `valid_seen` or a subgoal log such as `valid_seen.subgoals`)."""
+    a, b = Path(a_dir), Path(b_dir)
+    for d in (a, b):
+        if not d.is_dir():
+            raise CompareError(f"{d}: no such evaluation folder (evaluate.py's --out, by default <run>/eval)")
+    if not 0.0 < confidence < 1.0:
+        raise CompareError(f"confidence must be between 0 and 1, got {confidence}")
+    if splits:
+        names = list(dict.fromkeys(splits))
+    else:
+        names = [n for n in log_names(a) if n in set(log_names(b))]
+        if not names:
+            raise CompareError(f"{a} ({', '.join(log_names(a)) or 'no logs'}) and {b} "
+                               f"({', '.join(log_names(b)) or 'no logs'}) hold no split in common")
+    logs, by_type = [], {}
+    for name in names:
+        ra, rb = _load(a, name), _load(b, name)
+        common = sorted(set(ra) & set(rb))
+        if not common:
+            raise CompareError(f"{a / name}.jsonl and {b / name}.jsonl share no episode: they are "
+                               "evaluations of different data or splits")
+        paired = Paired(name, only_in_a=len(set(ra) - set(rb)), only_in_b=len(set(rb) - set(ra)))
+        types: dict[str, Paired] = {}
+        type_key = "subgoal_type" if name.endswith(".subgoals") else "task_type"
+        for key in common:
+            paired.add(ra[key], rb[key])
+            kind = str(ra[key].get(type_key) or "?")
+            types.setdefault(kind, Paired(kind)).add(ra[key], rb[key])
+        logs.append(paired)
+        by_type[name] = [types[k] for k in sorted(types)]
+    task_logs = [p for p in logs if not p.name.endswith(".subgoals")]
+    pooled = None
+    if len(task_logs) > 1:
+        pooled = Paired("all splits")
+        for p in task_logs:
+            pooled.merge(p)
+    return Comparison(str(a), str(b), confidence, logs, pooled, by_type, _settings_differences(a, b))
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.2f}"
+
+
+def _row(p: Paired, confidence: float, first: str) -> dict:
+    diff = p.difference(confidence)
+    row = {first: p.name, "episodes": p.episodes,
+           "A Task": _pct(p.a.successes / p.episodes) if p.episodes else "-",
+           "B Task": _pct(p.b.successes / p.episodes) if p.episodes else "-",
+           f"B - A ({100 * confidence:g} %)": "-" if diff is None else f"{100 * diff[0]:+.2f} ± {100 * diff[1]:.2f}",
+           "gained": p.gained, "lost": p.lost}
+    return row
+
+
+def format_comparison(c: Comparison, labels: tuple[str, str] = ("A", "B")) -> str:
+    la, lb = labels
+    parts = [f"A = {la}: {c.a_dir}", f"B = {lb}: {c.b_dir}"]
+    if c.settings:
+        parts += ["", "Settings that differ (eval_meta.json)",
+                  format_table([{"setting": k, "A": json.dumps(v[0]), "B": json.dumps(v[1])}
+                                for k, v in c.settings.items()])]
+    rows = c.logs + ([c.pooled] if c.pooled else [])
+    parts += ["", "Task success rate, %, over the episodes both ran (paired Agresti-Min interval; "
+                  "gained = B only, lost = A only)",
+              format_table([_row(p, c.confidence, "split") for p in rows])]
+    detail = []
+    for p in rows:
+        endings = [r for r in END_REASONS if p.a.endings.get(r) or p.b.endings.get(r)]
+        detail.append({"split": p.name,
+                       "A / B Goal-Cond": f"{_pct(p.a.goal_condition_rate)} / {_pct(p.b.goal_condition_rate)}",
+                       "A / B failed actions": f"{p.a.fails} / {p.b.fails}",
+                       "A / B no instance in view": f"{p.a.no_instance} / {p.b.no_instance}",
+                       "A / B endings": "; ".join(f"{r} {p.a.endings.get(r, 0)} / {p.b.endings.get(r, 0)}"
+                                                  for r in endings)})
+    parts += ["", "Goal conditions, failed actions and endings (A / B)", format_table(detail)]
+    for name, types in c.by_type.items():
+        first = "subgoal type" if name.endswith(".subgoals") else "task type"
+        parts += ["", f"{name}, per {first}", format_table([_row(p, c.confidence, first) for p in types])]
+    unmatched = [f"{p.name}: {p.only_in_a} only in A, {p.only_in_b} only in B"
+                 for p in c.logs if p.only_in_a or p.only_in_b]
+    if unmatched:
+        parts += ["", "Episodes left out (one side has not run them; an unfinished evaluation?): "
+                  + "; ".join(unmatched)]
+    return "\n".join(parts)
+
+
+def to_json(c: Comparison) -> dict:
+    def paired(p: Paired) -> dict:
+        d = asdict(p)
+        diff = p.difference(c.confidence)
+        d["difference"], d["half_width"] = (None, None) if diff is None else diff
+        return d
+
+    return {"a": c.a_dir, "b": c.b_dir, "confidence": c.confidence,
+            "logs": [paired(p) for p in c.logs], "pooled": paired(c.pooled) if c.pooled else None,
+            "by_type": {name: [paired(p) for p in ps] for name, ps in c.by_type.items()},
+            "settings": {k: list(v) for k, v in c.settings.items()}}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m moca_jax.evaluation.compare", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="""examples:
+  python -m moca_jax.evaluation.compare runs/cpu/eval runs/cpu/eval_visible --label argmax --label visible
+  python -m moca_jax.evaluation.compare runs/a/eval runs/b/eval --split valid_unseen --json cmp.json""")
+    p.add_argument("a", metavar="A", help="the first evaluation folder (the baseline)")
+    p.add_argument("b", metavar="B", help="the second evaluation folder; differences are B - A")
+    p.add_argument("--split", action="append", default=[], metavar="NAME",
+                   help="a log to compare, e.g. valid_seen or valid_seen.subgoals (repeatable; default: "
+                        "every log both folders hold)")
+    p.add_argument("--label", action="append", default=[], metavar="NAME",
+                   help="names for A and B in the printout (give it twice)")
+    p.add_argument("--confidence", type=float, default=0.95, help="interval confidence (default 0.95)")
+    p.add_argument("--json", metavar="FILE", help="also write the comparison as JSON to FILE")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.label and len(args.label) != 2:
+        parser.error(f"--label is given once per side (twice), got {len(args.label)}")
+    try:
+        c = compare(args.a, args.b, args.split, args.confidence)
+    except CompareError as e:
+        print(f"moca_jax.evaluation.compare: error: {e}", file=sys.stderr)
+        return 2
+    print(format_comparison(c, tuple(args.label) if args.label else ("A", "B")))
+    if args.json:
+        write_json(args.json, to_json(c))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
