@@ -3,8 +3,9 @@
 Against `configs/quick.py`: 4,000 expert trajectories (12,000 annotations, with one colour-swap
 variant each) instead of 1,000, and 3 epochs of 3,000 steps of batch 8 (9,000 steps; quick:
 2,250), lr 1e-3 with the x0.1 step after 2; batches of similar lengths, as in quick.py. 40
-trajectories per validation split (120 episodes). Measured (docs/results.md, lever row 16):
-22.50 % Task seen, 27.50 % unseen, 1 h 22 min end to end on the 2-core machine under load.
+trajectories per validation split (120 episodes). Measured (docs/results.md, lever rows 16-23):
+19.17-26.67 % Task seen and 20.83-27.50 % unseen over three trainings; 29 min 27 s end to end
+on a 2-core EPYC of family 26, 1 h 22 min on the older AVX2 one under load.
 
 Both configs depart from MOCA in the same named switches (README, "Faithful by default"),
 chiefly `perception.mode='semantic'`: privileged per-cell class occupancy from the simulator's
