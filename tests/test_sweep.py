@@ -436,6 +436,10 @@ def test_collect_computes_nothing(tmp_path, fakes):
     assert len(logged_calls(cache, "train_calls.log")) == 1 and len(logged_calls(cache, "eval_calls.log")) == 1
     rows = json.loads((out / "sweep.json").read_text())["rows"]
     assert ["success_rate" in r["summary"]["valid_seen"] for r in rows] == [True, False, False]
+    # the runs table gives each run its own episodes: none for a seed not yet run beside a finished one
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--rows", "full", "--seeds", "2", "--collect")
+    runs = (out / "table.md").read_text().split("## Runs")[1]
+    assert rc == 0 and runs.count("| 4 / 4 ") == 1 and runs.count("| - / - ") == 1
 
 
 def test_one_seed_claims_pair_the_episodes_and_collect_writes_missing_outcomes(tmp_path, fakes):

@@ -251,14 +251,19 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
         for run in r["runs"]:
             times.append({"row": r["label"], "seed": run["seed"], "run": run["train_key"],
                           "train s": _fmt_s(run["train_s"]), "eval s": _fmt_s(run["eval_s"]),
-                          "episodes": " / ".join(str(r["summary"].get(s, {}).get("episodes", "-"))
-                                                 for s in splits),
+                          "episodes": _run_episodes(run, splits),
                           "error": run.get("error", "")})
     lines += ["## Offline validation accuracy (trainer's metrics at the best_seen checkpoint, gold frames, "
               "the decoder's own previous actions, %)", "",
               format_table(offline_rows(summary_rows, splits)), ""]
     lines += ["## Runs", "", format_table(times), ""]
     return "\n".join(lines)
+
+
+def _run_episodes(run: dict, splits: tuple[str, ...]) -> str:
+    """'120 / 120': the episodes this run's own evaluation holds per split ('-' where it has none)."""
+    results = run.get("results") or {}
+    return " / ".join(str(results.get(s, {}).get("all", {}).get("episodes", "-")) for s in splits)
 
 
 def _fmt_s(x) -> str:
