@@ -139,6 +139,8 @@ def fake_train(cfg, run_dir):
     _log(run_dir.parent / "train_calls.log", f"{run_dir.name} {os.getpid()}")
     if (run_dir.parent / "fail_fpp_false").exists() and not cfg.model.fpp:
         raise RuntimeError("simulated crash")
+    if (run_dir.parent / "die_fpp_true").exists() and cfg.model.fpp:
+        os._exit(3)  # the worker process dies, as one killed for memory does
     (run_dir / "trained.txt").write_text("ok")
     # Two validation records as the trainer logs them; the sweep reads the last best_seen one.
     valid = {s: {"action_acc": 0.5, "class_acc": 0.25 + 0.25 * cfg.model.ocl} for s in cfg.data.valid_splits}
@@ -266,6 +268,17 @@ def test_failed_row_is_reported_and_resumed(tmp_path, fakes, capsys):
     assert len(names) == 3 and names[1].split()[0] == names[2].split()[0]  # only the failed run (b) ran again
     assert "(error)" not in (out / "table.md").read_text()
     assert not list(cache.glob("*/" + execution.ERROR_FILE))  # the stale traceback is gone
+
+
+def test_a_dead_worker_fails_only_its_own_run(tmp_path, fakes, capsys):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "die_fpp_true").write_text("")  # row (a) kills its worker; (b) runs after it
+    rc, _, out = _run(tmp_path, "--preset", "table3", "--rows", "a,b", "--jobs", "1")
+    assert rc == 1
+    runs = {r["key"]: r["runs"][0] for r in json.loads((out / "sweep.json").read_text())["rows"]}
+    assert "worker failed" in runs["a"]["error"] and runs["a"]["results"] is None
+    assert "error" not in runs["b"] and runs["b"]["results"] is not None
 
 
 def test_unknown_row_and_bad_override_are_one_clear_error(tmp_path, fakes, capsys):

@@ -9,6 +9,8 @@ Runs go to fresh spawned processes (`jobs` at a time) unless `isolate=False`.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import multiprocessing as mp
 import os
 import socket
 import time
@@ -267,23 +269,28 @@ def execute(units: list[Unit], jobs: int = 1, progress: bool = True,
             records += execute_group(g, run_training, run_evaluation, run_segmenter)
             bar.update(1)
     else:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        # spawn, not fork: JAX's runtime threads do not survive a fork. The two functions are
-        # passed (by reference) so that a worker runs the same ones as this process.
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
-                                    max_tasks_per_child=1) as pool:
-            futures = {pool.submit(execute_group, g, run_training, run_evaluation, run_segmenter): g for g in todo}
+        # `jobs` threads, each running one group at a time in a fresh process of its own: a worker
+        # that dies (killed for memory, LLVM out of memory mappings) fails only its group, where one
+        # shared process pool would break and fail every group still waiting in it.
+        with cf.ThreadPoolExecutor(max_workers=jobs) as threads:
+            futures = {threads.submit(_execute_in_process, g): g for g in todo}
             for fut in cf.as_completed(futures):
                 try:
                     records += fut.result()
-                except Exception as e:  # noqa: BLE001 -- e.g. a worker killed for memory
+                except Exception as e:  # noqa: BLE001 -- the worker process died
                     records += [{"train_key": u.train_key, "eval_key": u.eval_key,
                                  "error": f"worker failed: {type(e).__name__}: {e}"} for u in futures[fut]]
                 bar.update(1)
     bar.close()
     return records
+
+
+def _execute_in_process(group: list[Unit]) -> list[dict]:
+    """`execute_group` in a fresh spawned process (spawn, not fork: JAX's runtime threads do not
+    survive a fork). The step functions are passed (by reference) so that the worker runs the same
+    ones as this process."""
+    with cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
+        return pool.submit(execute_group, group, run_training, run_evaluation, run_segmenter).result()
 
 
 def allowed_jobs(requested: int, job_mem_gb: float) -> int:
