@@ -49,22 +49,14 @@ class Side:
     no_instance: int = 0
     endings: dict[str, int] = field(default_factory=dict)
 
-    def add(self, record: dict) -> None:
-        self.successes += bool(record.get("success"))
-        self.goal_conditions_met += int(record.get("goal_conditions_met", 0))
-        self.goal_conditions_total += int(record.get("goal_conditions_total", 0))
-        self.fails += int(record.get("fails", 0))
-        self.no_instance += int(record.get("no_instance", 0))
-        reason = record.get("end_reason") or "unknown"
-        self.endings[reason] = self.endings.get(reason, 0) + 1
-
-    def merge(self, other: Side) -> None:
-        self.successes += other.successes
-        self.goal_conditions_met += other.goal_conditions_met
-        self.goal_conditions_total += other.goal_conditions_total
-        self.fails += other.fails
-        self.no_instance += other.no_instance
-        self.endings = dict(Counter(self.endings) + Counter(other.endings))
+    @classmethod
+    def of(cls, records: list[dict]) -> Side:
+        return cls(successes=sum(bool(r.get("success")) for r in records),
+                   goal_conditions_met=sum(int(r.get("goal_conditions_met", 0)) for r in records),
+                   goal_conditions_total=sum(int(r.get("goal_conditions_total", 0)) for r in records),
+                   fails=sum(int(r.get("fails", 0)) for r in records),
+                   no_instance=sum(int(r.get("no_instance", 0)) for r in records),
+                   endings=dict(Counter(r.get("end_reason") or "unknown" for r in records)))
 
     @property
     def goal_condition_rate(self) -> float | None:
@@ -73,32 +65,31 @@ class Side:
 
 @dataclass
 class Paired:
-    """A and B over the same `episodes`: `gained` succeeded in B only, `lost` in A only."""
+    """A's and B's records of the same episodes; `gained` succeeded in B only, `lost` in A only."""
     name: str
-    episodes: int = 0
-    gained: int = 0
-    lost: int = 0
-    a: Side = field(default_factory=Side)
-    b: Side = field(default_factory=Side)
+    pairs: list[tuple[dict, dict]] = field(default_factory=list)
     only_in_a: int = 0  # episodes one side ran and the other did not (an unfinished evaluation)
     only_in_b: int = 0
 
-    def add(self, ra: dict, rb: dict) -> None:
-        self.episodes += 1
-        self.a.add(ra)
-        self.b.add(rb)
-        sa, sb = bool(ra.get("success")), bool(rb.get("success"))
-        self.gained += sb and not sa
-        self.lost += sa and not sb
+    @property
+    def episodes(self) -> int:
+        return len(self.pairs)
 
-    def merge(self, other: Paired) -> None:
-        self.episodes += other.episodes
-        self.gained += other.gained
-        self.lost += other.lost
-        self.a.merge(other.a)
-        self.b.merge(other.b)
-        self.only_in_a += other.only_in_a
-        self.only_in_b += other.only_in_b
+    @property
+    def gained(self) -> int:
+        return sum(bool(rb.get("success")) and not ra.get("success") for ra, rb in self.pairs)
+
+    @property
+    def lost(self) -> int:
+        return sum(bool(ra.get("success")) and not rb.get("success") for ra, rb in self.pairs)
+
+    @property
+    def a(self) -> Side:
+        return Side.of([ra for ra, _ in self.pairs])
+
+    @property
+    def b(self) -> Side:
+        return Side.of([rb for _, rb in self.pairs])
 
     def difference(self, confidence: float = 0.95) -> tuple[float, float] | None:
         """(B's success rate minus A's, half-width of the paired interval); None without episodes."""
@@ -176,21 +167,19 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, splits: Sequence
         if not common:
             raise CompareError(f"{a / name}.jsonl and {b / name}.jsonl share no episode: they are "
                                "evaluations of different data or splits")
-        paired = Paired(name, only_in_a=len(set(ra) - set(rb)), only_in_b=len(set(rb) - set(ra)))
+        pairs = [(ra[key], rb[key]) for key in common]
+        logs.append(Paired(name, pairs, only_in_a=len(set(ra) - set(rb)), only_in_b=len(set(rb) - set(ra))))
         types: dict[str, Paired] = {}
         type_key = "subgoal_type" if name.endswith(".subgoals") else "task_type"
-        for key in common:
-            paired.add(ra[key], rb[key])
-            kind = str(ra[key].get(type_key) or "?")
-            types.setdefault(kind, Paired(kind)).add(ra[key], rb[key])
-        logs.append(paired)
+        for pair in pairs:
+            kind = str(pair[0].get(type_key) or "?")
+            types.setdefault(kind, Paired(kind)).pairs.append(pair)
         by_type[name] = [types[k] for k in sorted(types)]
     task_logs = [p for p in logs if not p.name.endswith(".subgoals")]
     pooled = None
     if len(task_logs) > 1:
-        pooled = Paired("all splits")
-        for p in task_logs:
-            pooled.merge(p)
+        pooled = Paired("all splits", [pair for p in task_logs for pair in p.pairs],
+                        sum(p.only_in_a for p in task_logs), sum(p.only_in_b for p in task_logs))
     return Comparison(str(a), str(b), confidence, logs, pooled, by_type, _settings_differences(a, b))
 
 
@@ -242,10 +231,10 @@ def format_comparison(c: Comparison, labels: tuple[str, str] = ("A", "B")) -> st
 
 def to_json(c: Comparison) -> dict:
     def paired(p: Paired) -> dict:
-        d = asdict(p)
         diff = p.difference(c.confidence)
-        d["difference"], d["half_width"] = (None, None) if diff is None else diff
-        return d
+        return {"name": p.name, "episodes": p.episodes, "gained": p.gained, "lost": p.lost,
+                "a": asdict(p.a), "b": asdict(p.b), "only_in_a": p.only_in_a, "only_in_b": p.only_in_b,
+                "difference": None if diff is None else diff[0], "half_width": None if diff is None else diff[1]}
 
     return {"a": c.a_dir, "b": c.b_dir, "confidence": c.confidence,
             "logs": [paired(p) for p in c.logs], "pooled": paired(c.pooled) if c.pooled else None,
