@@ -189,6 +189,9 @@ class PerceptionConfig:
     # The semantic features' grid (cells per side) and scale (feature norms near ResNet's).
     semantic_grid: int = 7
     semantic_scale: float = 20.0
+    # Semantic perception also sees depth: per cell, the mean depth and the nearest object's,
+    # from the renderer's depth (a further departure: MOCA's policy sees RGB features only).
+    semantic_depth: bool = False
     # Frozen encoder input size (ResNet-18 at 224 gives a 7x7x512 grid).
     image_size: int = 224
     # Encoder weights (.npz of Flax params, or a torchvision state dict .npz/.pt); empty = the
@@ -467,6 +470,7 @@ _CHOICES = {
 # (the sweep's runs) still match. A new key that changes no earlier computation goes here.
 LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode": "resnet",
                               "perception.semantic_grid": 7, "perception.semantic_scale": 20.0,
+                              "perception.semantic_depth": False,
                               "train.tensorboard": False, "train.loss_norm": "batch",
                               "eval.mask_shape": "instance", "eval.class_choice": "argmax",
                               "data.max_valid_annotations": 0,
@@ -515,6 +519,10 @@ def validate(cfg: Config) -> None:
                               "for train, valid_seen, valid_unseen")
     if not cfg.data.feature_variants or cfg.data.feature_variants[0] != "orig":
         raise ConfigError("config key 'data.feature_variants' must start with 'orig'")
+    if cfg.perception.semantic_depth and cfg.perception.mode != "semantic":
+        raise ConfigError(f"config key 'perception.semantic_depth' is set with perception.mode="
+                          f"{cfg.perception.mode!r}; the depth channels are part of the semantic features "
+                          "(perception.mode='semantic')")
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

@@ -2,12 +2,15 @@
 render alone, per room kind, under an agent-like action mix.
 
     python -m moca_jax.bench env [--env-frame-size 300] [--env-steps 400] [--env-scenes 2,219,...]
+                                 [--env-depth off|on|both]
 
 The action mix follows ALFRED's expert statistics roughly (mostly navigation; interactions get
 the exact mask of a visible object, so that they succeed and change the world); failed steps
 are included, as an agent makes them. A step that changes nothing reuses its frame, so it is
 cheap: the table also gives the rendering steps alone. Times are wall clock; the CPU-time
 column is this process's own time, which stays meaningful on a machine shared with other jobs.
+`--env-depth both` runs every scene's action sequence twice, without and with the depth
+(`Env(depth=True)`), so that its cost is a ratio taken side by side.
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ def add_arguments(parser) -> None:
     g.add_argument("--env-scenes", default=",".join(map(str, DEFAULT_SCENES)),
                    help="comma-separated scene numbers (default: two per room kind, one seen, one unseen)")
     g.add_argument("--env-seed", type=int, default=0, help="scene seed and action-mix seed (default 0)")
+    g.add_argument("--env-depth", choices=("off", "on", "both"), default="off",
+                   help="render depth too (perception.semantic_depth): off, on, or both side by side (default off)")
 
 
 def _percentiles(xs) -> tuple[float, float]:
@@ -37,10 +42,18 @@ def _percentiles(xs) -> tuple[float, float]:
 
 
 def run(args) -> list[dict]:
+    depths = {"off": (False,), "on": (True,), "both": (False, True)}[getattr(args, "env_depth", "off")]
+    rows = []
+    for depth in depths:
+        rows += _run(args, depth)
+    return rows
+
+
+def _run(args, depth: bool) -> list[dict]:
     size = int(args.env_frame_size)
     scenes = [int(s) for s in str(args.env_scenes).split(",") if s.strip()]
     rng = np.random.default_rng(args.env_seed)
-    env = Env(size)
+    env = Env(size, depth=depth)
     nav_weights = np.array([0.62, 0.12, 0.12, 0.07, 0.07])
     per_kind: dict[str, dict[str, list]] = {}
     for num in scenes:
@@ -49,9 +62,9 @@ def run(args) -> list[dict]:
         render_times: list[float] = []
         orig = renderer.render
 
-        def timed(world, _orig=orig, _rt=render_times):
+        def timed(world, *a, _orig=orig, _rt=render_times, **kw):
             t0 = time.perf_counter()
-            out = _orig(world)
+            out = _orig(world, *a, **kw)
             _rt.append(time.perf_counter() - t0)
             return out
 
@@ -90,7 +103,8 @@ def run(args) -> list[dict]:
         step_med, step_p90 = _percentiles(rec["step"])
         rs_med, rs_p90 = _percentiles(rec["render_step"] or [0.0])
         r_med, r_p90 = _percentiles(rec["render"] or [0.0])
-        rows.append({"rooms": kind, "frame": f"{size}x{size}", "steps": len(rec["step"]),
+        rows.append({"rooms": kind, "frame": f"{size}x{size}", "depth": "yes" if depth else "no",
+                     "steps": len(rec["step"]),
                      "success %": 100.0 * float(np.mean(rec["ok"])),
                      "step median ms": step_med, "step p90 ms": step_p90,
                      "step CPU median ms": _percentiles(rec["cpu"])[0],

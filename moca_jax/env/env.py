@@ -36,12 +36,13 @@ class EnvError(ValueError):
 
 @dataclass
 class Observation:
-    """One frame: RGB, instance ids (0 = background), and what each id is. The arrays are
-    read-only (copy before drawing on them)."""
+    """One frame: RGB, instance ids (0 = background), what each id is and, from an Env made with
+    `depth=True`, per-pixel z-depth. The arrays are read-only (copy before drawing on them)."""
 
     rgb: np.ndarray  # (H, W, 3) uint8
     instances: np.ndarray  # (H, W) int32
     objects: dict[int, tuple[str, str]] = field(default_factory=dict)  # id -> (objectId, class)
+    depth: np.ndarray | None = None  # (H, W) float32 metres along the camera's axis
 
     def mask_of(self, object_id: str) -> np.ndarray:
         """The object's pixels in this frame (empty when it is not in view)."""
@@ -74,11 +75,13 @@ class Env:
         {scene_num: Scene} mapping. With it, `reset` starts an ALFRED trajectory (one whose
         `sim` key is absent or names a grounded floor plan) from its own initial state on its
         floor plan; without it such a trajectory is one EnvError saying so.
+      depth: also render each frame's depth (`Observation.depth`), for perception that reads it
+        (`perception.semantic_depth`); it costs a fill more per drawn shape.
     """
 
     def __init__(self, frame_size: int = alfred_spec.FRAME_SIZE, *, fov: float = DEFAULT_FOV,
                  reach: float = VISIBILITY_DISTANCE, alfred_state_reset: bool = False,
-                 min_reach_distance: int = 5, grounded_scenes=None):
+                 min_reach_distance: int = 5, grounded_scenes=None, depth: bool = False):
         if int(frame_size) <= 0:
             raise EnvError(f"frame_size (config key env.frame_size) must be positive, got {frame_size!r}")
         if not 10.0 <= float(fov) <= 170.0:
@@ -94,6 +97,7 @@ class Env:
         self.alfred_state_reset = bool(alfred_state_reset)
         self.min_reach_distance = int(min_reach_distance)
         self.grounded_scenes = _floor_plans(grounded_scenes)
+        self.depth = bool(depth)
         self.world: World | None = None
         self.scene: Scene | None = None
         self.task: Task | None = None
@@ -105,7 +109,7 @@ class Env:
         self._renderers: dict[tuple[int, int], Renderer] = {}
 
     @classmethod
-    def from_config(cls, env_cfg, *, grounded_scenes=None) -> "Env":
+    def from_config(cls, env_cfg, *, grounded_scenes=None, depth: bool = False) -> "Env":
         """An Env from a config's `env` section (moca_jax.config.EnvConfig, duck-typed: this
         package does not import the config module)."""
         unseen = tuple(getattr(env_cfg, "unseen_scenes", UNSEEN_SCENES))
@@ -116,7 +120,7 @@ class Env:
                    reach=float(getattr(env_cfg, "reach", VISIBILITY_DISTANCE)),
                    alfred_state_reset=bool(getattr(env_cfg, "alfred_state_reset", False)),
                    min_reach_distance=int(getattr(env_cfg, "min_reach_distance", 5)),
-                   grounded_scenes=grounded_scenes)
+                   grounded_scenes=grounded_scenes, depth=depth)
 
     # -- setup ------------------------------------------------------------------------------------
     def reset(self, traj: dict) -> Observation:
@@ -194,7 +198,7 @@ class Env:
         w = self._require()
         if self._obs is not None and self._obs_version == w.version:
             return self._obs
-        rgb, inst = self.renderer.render(w)
+        rgb, inst, depth = self.renderer.render(w, depth=self.depth)
         present = np.bincount(inst.ravel(), minlength=len(w.id_to_object))
         w.set_frame(present)
         objs = {}
@@ -207,7 +211,9 @@ class Env:
         # read-only: a failed step hands back this very frame, so nobody may draw on it
         rgb.setflags(write=False)
         inst.setflags(write=False)
-        self._obs = Observation(rgb, inst, objs)
+        if depth is not None:
+            depth.setflags(write=False)
+        self._obs = Observation(rgb, inst, objs, depth)
         self._obs_counts = present
         self._obs_version = w.version
         return self._obs

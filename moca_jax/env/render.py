@@ -1,4 +1,5 @@
-"""Egocentric perspective renderer: RGB and per-pixel instance ids from one painter's pass.
+"""Egocentric perspective renderer: RGB, per-pixel instance ids and, when asked, depth from one
+painter's pass.
 
 Objects are drawn from simple primitives (box faces, convex hulls of cylinders and cones,
 ellipses for round things; what each type is made of is `shapes.py`) with OpenCV's
@@ -7,7 +8,11 @@ from a per-frame topological sort of the visible objects by separating axis (an 
 another, or on the far side of it along x or z, is drawn first; a container's interior before
 its contents before its outside), so that things on and in receptacles, under counters and in
 open fridges come out right without a per-pixel depth buffer. The same fills write the
-instance ids, so the segmentation matches the picture exactly.
+instance ids, so the segmentation matches the picture exactly. Depth (`render(world, depth=True)`)
+comes from the same pass too: each fill also writes its surface's number, and a pixel's depth is
+where its ray meets that surface's plane (`_DepthPass`). Polygons are exact; the shapes drawn as
+hulls and ellipses (cylinders, cones, round things) are given a plane facing the camera at their
+mean depth, which is exact to within their size.
 
 Closed containers hide their contents by construction: contents of a closed container are
 never drawn. Appearance (room colours and patterns, light direction, tint, object colours)
@@ -33,8 +38,51 @@ FAR = 30.0
 DEFAULT_FOV = 90.0  # THOR's default field of view (degrees)
 
 
+class _DepthPass:
+    """The depth of one frame. Each fill also writes its surface's number into `surface` (0 =
+    nothing drawn); a surface is kept as its inverse depth, affine in the pixel's ray
+    (u, v) = (x/z, y/z): 1/z = a u + b v + e (from its plane n . X = d in camera space:
+    (a, b, e) = n / d)."""
+
+    def __init__(self, S: int, C: np.ndarray, R: np.ndarray):
+        self.surface = np.zeros((S, S), np.int32)
+        self.coefs: list[tuple[float, float, float]] = [(0.0, 0.0, 1.0 / FAR)]  # 0: nothing drawn
+        self.C, self.R = C, R
+
+    def node_planes(self, node: Parts) -> tuple[np.ndarray, np.ndarray]:
+        """The node's polygon planes in camera space: normals (n, 3), offsets (n,)."""
+        nw = node.planes[:, :3]
+        return nw @ self.R.T, node.planes[:, 3] - nw @ self.C
+
+    def add_plane(self, n, d: float, z: float) -> int:
+        """A surface on the camera-space plane n . X = d; one seen edge-on (through the camera)
+        or degenerate faces the camera at depth z instead."""
+        if abs(d) < 1e-9 or not np.any(n):
+            return self.add_facing(z)
+        self.coefs.append((float(n[0]) / d, float(n[1]) / d, float(n[2]) / d))
+        return len(self.coefs) - 1
+
+    def add_facing(self, z: float) -> int:
+        """A surface facing the camera at depth z."""
+        self.coefs.append((0.0, 0.0, 1.0 / max(float(z), NEAR)))
+        return len(self.coefs) - 1
+
+    def depth(self, f: float, c: float) -> np.ndarray:
+        """(S, S) float32 z-depth in metres, within [NEAR, FAR] (FAR where nothing was drawn)."""
+        S = self.surface.shape[0]
+        coefs = np.asarray(self.coefs, np.float32)
+        ray = ((np.arange(S) - c) / f).astype(np.float32)
+        s = self.surface
+        # rows run down the image, so a row's y/z is -(row - c) / f
+        inv = coefs[:, 0][s] * ray[None, :] - coefs[:, 1][s] * ray[:, None] + coefs[:, 2][s]
+        with np.errstate(divide="ignore"):
+            z = np.where(inv > 0, 1.0 / inv, FAR)
+        return np.clip(z, NEAR, FAR).astype(np.float32)
+
+
 class Renderer:
-    """Renders a World from its agent's camera: `render(world) -> (rgb, instances)`."""
+    """Renders a World from its agent's camera: `render(world) -> (rgb, instances, depth)`, depth
+    being None unless asked for."""
 
     def __init__(self, scene: Scene, frame_size: int = 300, fov: float = DEFAULT_FOV):
         if frame_size <= 0:
@@ -182,10 +230,10 @@ class Renderer:
         np.clip(q, -(1 << 22), 1 << 22, out=q)
         return np.rint(q).astype(np.int32)
 
-    def _draw(self, rgb, inst, node: Parts, C, R, iid=None):
-        self._draw_many(rgb, inst, [node], C, R, iid)
+    def _draw(self, rgb, inst, node: Parts, C, R, iid=None, dep: _DepthPass | None = None):
+        self._draw_many(rgb, inst, [node], C, R, iid, dep)
 
-    def _draw_many(self, rgb, inst, nodes: list[Parts], C, R, iid=None):
+    def _draw_many(self, rgb, inst, nodes: list[Parts], C, R, iid=None, dep: _DepthPass | None = None):
         """Draw nodes in order; their vertices are transformed and projected in one batch."""
         nodes = [n if n.compiled else n.compile() for n in nodes]
         nodes = [n for n in nodes if len(n.V)]
@@ -198,10 +246,10 @@ class Renderer:
         for node in nodes:
             nv = len(node.V)
             self._emit(rgb, inst, node, C, Pc_all[off:off + nv], Q_all[off:off + nv],
-                       int(node.iid if iid is None else iid))
+                       int(node.iid if iid is None else iid), dep)
             off += nv
 
-    def _emit(self, rgb, inst, node: Parts, C, Pc, Q, iid: int):
+    def _emit(self, rgb, inst, node: Parts, C, Pc, Q, iid: int, dep: _DepthPass | None = None):
         Z = Pc[:, 2]
         zmin = np.minimum.reduceat(Z, node.starts)
         facing = node.two_sided | (((C - node.v0) * node.normals).sum(1) > 1e-9)
@@ -212,6 +260,8 @@ class Renderer:
         else:
             order = range(n)
         fill = cv2.fillConvexPoly
+        if dep is not None:
+            plane_n, plane_d = dep.node_planes(node)
         for k in order:
             if not facing[k]:
                 continue
@@ -230,17 +280,26 @@ class Renderer:
                     q = Q[a:b]
                 fill(rgb, q, colour, cv2.LINE_8, 4)
                 fill(inst, q, iid, cv2.LINE_8, 4)
+                if dep is not None:
+                    fill(dep.surface, q, dep.add_plane(plane_n[k], plane_d[k], Z[a:b].mean()), cv2.LINE_8, 4)
             elif kind == "hull":
                 if zmin[k] < NEAR:
                     continue
                 hull = cv2.convexHull(Q[a:b])
                 fill(rgb, hull, colour, cv2.LINE_8, 4)
                 fill(inst, hull, iid, cv2.LINE_8, 4)
+                if dep is not None:
+                    fill(dep.surface, hull, dep.add_facing(Z[a:b].mean()), cv2.LINE_8, 4)
                 cap = node.caps[k]
                 if cap is not None and C[1] > cap[3]:
                     q = Q[cap[0]:cap[1]]
                     fill(rgb, q, cap[2], cv2.LINE_8, 4)
                     fill(inst, q, iid, cv2.LINE_8, 4)
+                    if dep is not None:
+                        # a cap is level: the plane y = its height, in camera space
+                        cap_d = cap[3] - C[1]
+                        fill(dep.surface, q, dep.add_plane(dep.R[:, 1], cap_d, Z[cap[0]:cap[1]].mean()),
+                             cv2.LINE_8, 4)
             else:
                 radii, hi = node.extra[k]
                 z = Z[a]
@@ -254,6 +313,8 @@ class Renderer:
                 axes = (max(1, int(ax * 16)), max(1, int(ay * 16)))
                 cv2.ellipse(rgb, cen, axes, 0, 0, 360, colour, -1, cv2.LINE_8, 4)
                 cv2.ellipse(inst, cen, axes, 0, 0, 360, iid, -1, cv2.LINE_8, 4)
+                if dep is not None:
+                    cv2.ellipse(dep.surface, cen, axes, 0, 0, 360, dep.add_facing(z), -1, cv2.LINE_8, 4)
                 if ax >= 2:
                     hc = (int(cen[0] - 4 * ax), int(cen[1] - 4.8 * ay))
                     cv2.ellipse(rgb, hc, (max(1, int(ax * 7)), max(1, int(ay * 6.4))), 0, 0, 360, hi, -1,
@@ -377,8 +438,10 @@ class Renderer:
         self._nodes_key = key
         return self._nodes
 
-    def render(self, world) -> tuple[np.ndarray, np.ndarray]:
-        """(rgb uint8 (S, S, 3), instances int32 (S, S)) of the world from the agent's camera."""
+    def render(self, world, depth: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(rgb uint8 (S, S, 3), instances int32 (S, S), depth) of the world from the agent's camera;
+        depth is float32 (S, S) z-depth in metres with `depth=True` (the painter's pass records
+        each pixel's surface, which costs a fill more per shape), else None."""
         light = 1.0 if world.light_on else 0.6
         lamps_on = sum(1 for o in world.objects.values() if o.object_type in cat.LAMPS and o.is_toggled)
         light = min(1.25, light + 0.12 * lamps_on)
@@ -393,7 +456,8 @@ class Renderer:
             self._bg_light = light
         rgb = self._bg.copy()
         inst = np.zeros((self.S, self.S), np.int32)
-        self._draw(rgb, inst, self._room, C, R)
+        dep = _DepthPass(self.S, C, R) if depth else None
+        self._draw(rgb, inst, self._room, C, R, dep=dep)
         self._draw_lines(rgb, C, R)
         nodes, boxes, corners, rel = self._scene_nodes(world, light)
         if len(nodes):
@@ -409,12 +473,13 @@ class Renderer:
                 pos[sel] = np.arange(len(sel))
                 r = pos[rel] if len(rel) else rel
                 r = r[(r >= 0).all(1)] if len(r) else r
-                self._draw_many(rgb, inst, [nodes[sel[k]] for k in self._order(boxes[sel], C, r)], C, R)
+                self._draw_many(rgb, inst, [nodes[sel[k]] for k in self._order(boxes[sel], C, r)], C, R,
+                                dep=dep)
         if world.held is not None:
-            self._draw_held(rgb, inst, world, C, R)
-        return rgb, inst
+            self._draw_held(rgb, inst, world, C, R, dep)
+        return rgb, inst, (dep.depth(self.f, self.c) if dep is not None else None)
 
-    def _draw_held(self, rgb, inst, world, C, R):
+    def _draw_held(self, rgb, inst, world, C, R, dep: _DepthPass | None = None):
         """The held object floats in front of the camera, low and to the right (as in THOR)."""
         o = world.objects[world.held]
         target = C + R.T @ np.array([0.16, -0.22, 0.55]) - np.array([0, o.size[1] / 2, 0])
@@ -431,7 +496,7 @@ class Renderer:
             ob = world.objects[k]
             moved = dataclasses.replace(ob, position=tuple(float(v) for v in np.array(ob.position) + dx))
             for p in make_parts(self.b, moved, world.instance_of[k], world):
-                self._draw(rgb, inst, p, C, R)
+                self._draw(rgb, inst, p, C, R, dep=dep)
 
 
 __all__ = ["Renderer", "DEFAULT_FOV", "NEAR"]

@@ -36,6 +36,17 @@ def shade(colour, normal, appearance, light: float) -> np.ndarray:
     return np.clip(c, 0, 255)
 
 
+def polygon_plane(v: np.ndarray) -> np.ndarray:
+    """(nx, ny, nz, d) of a planar polygon's plane n . X = d, n its unit Newell normal (any
+    vertex order); zeros for a degenerate one. The renderer's depth reads it."""
+    n = np.cross(v, np.roll(v, -1, axis=0)).sum(0)
+    norm = float(np.linalg.norm(n))
+    if norm < 1e-12:
+        return np.zeros(4)
+    n = n / norm
+    return np.array([n[0], n[1], n[2], float(n @ v[0])])
+
+
 class Parts:
     """The primitives of one render node, in world coordinates, with their shaded colours.
 
@@ -46,7 +57,8 @@ class Parts:
     """
 
     __slots__ = ("items", "iid", "box", "sortable", "V", "kinds", "ranges", "normals", "v0",
-                 "two_sided", "colours", "caps", "extra", "layers", "centroids", "compiled", "starts")
+                 "two_sided", "colours", "caps", "extra", "layers", "centroids", "compiled", "starts",
+                 "planes")
 
     def __init__(self, iid: int, box, sortable: bool = True):
         self.items: list[tuple] = []
@@ -56,7 +68,8 @@ class Parts:
         self.compiled = False
 
     def compile(self) -> "Parts":
-        verts, kinds, ranges, normals, v0, two, colours, caps, extra, layers, cents = ([] for _ in range(11))
+        verts, kinds, ranges, normals, v0, two, colours, caps, extra, layers, cents, planes = (
+            [] for _ in range(12))
         n = 0
         for it in self.items:
             kind = it[0]
@@ -71,6 +84,7 @@ class Parts:
                 caps.append(None)
                 extra.append(None)
                 cents.append(v.mean(0))
+                planes.append(polygon_plane(v))
             elif kind == "hull":
                 _, pts, col, cap, capc, layer = it
                 verts.append(pts)
@@ -87,6 +101,7 @@ class Parts:
                 two.append(True)
                 extra.append(None)
                 cents.append(pts.mean(0))
+                planes.append(np.zeros(4))
             else:
                 _, centre, radii, col, hi, layer = it
                 verts.append(centre[None])
@@ -98,6 +113,7 @@ class Parts:
                 caps.append(None)
                 extra.append((radii, hi))
                 cents.append(centre)
+                planes.append(np.zeros(4))
             kinds.append(kind)
             colours.append(col)
             layers.append(layer)
@@ -110,6 +126,7 @@ class Parts:
         self.colours = colours
         self.layers = np.array(layers, np.int32)
         self.centroids = np.array(cents).reshape(-1, 3)
+        self.planes = np.array(planes).reshape(-1, 4)
         self.compiled = True
         self.items = []
         return self

@@ -457,12 +457,17 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
 
 def env_kwargs(cfg: Config, data_root) -> dict:
     """What the env factory gets besides frame_size: the grounded source's rebuilt floor plans
-    (`<data root>/scenes`), where ALFRED's trajectories start from their own initial state."""
-    if cfg.data.source != "alfred_grounded":
-        return {}
-    from moca_jax.env.grounded_data import scenes_dir
+    (`<data root>/scenes`), where ALFRED's trajectories start from their own initial state, and
+    `depth=True` when the perception reads depth (`perception.semantic_depth`). Keys are given
+    only when needed, so that factories which know neither still work."""
+    kwargs: dict = {}
+    if cfg.perception.mode == "semantic" and cfg.perception.semantic_depth:
+        kwargs["depth"] = True
+    if cfg.data.source == "alfred_grounded":
+        from moca_jax.env.grounded_data import scenes_dir
 
-    return {"grounded_scenes": str(scenes_dir(data_root))}
+        kwargs["grounded_scenes"] = str(scenes_dir(data_root))
+    return kwargs
 
 
 def _preflight(spec: dict, item: WorkItem) -> None:

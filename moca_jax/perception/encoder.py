@@ -95,10 +95,11 @@ def config_encoder(cfg, *, batch_size: int | None = None, progress: bool = True,
     """The frame encoder a config's features come from (`perception.mode`): 'resnet', the
     frozen ResNet-18 (`perception.encoder_weights`, or the simulator-pretrained default, made
     when missing; with `build=False` a missing default is `weights.WeightsMissing`);
-    'semantic', the privileged `SemanticEncoder` of the instance map."""
+    'semantic', the privileged `SemanticEncoder` of the instance map (and the depth, with
+    `perception.semantic_depth`)."""
     pcfg = cfg.perception
     if pcfg.mode == "semantic":
-        return SemanticEncoder(pcfg.semantic_grid, pcfg.semantic_scale, cfg.env.frame_size)
+        return SemanticEncoder(pcfg.semantic_grid, pcfg.semantic_scale, cfg.env.frame_size, pcfg.semantic_depth)
     path = pcfg.encoder_weights
     if not path and not build:
         path = cached_weights("", "encoder_weights", default_encoder_path(cfg), None)

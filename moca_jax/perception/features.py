@@ -72,7 +72,7 @@ def _frames_array(frames: list, where: str, expected: int) -> np.ndarray:
     return rgb
 
 
-def _no_frames(traj: dict, frame_size: int):
+def _no_frames(traj: dict, frame_size: int, depth: bool = False):
     raise FeatureError(f"trajectory {traj.get('task_id')!r}: an ALFRED data root has no frames to re-render; "
                        "convert ALFRED's feat_conv.pt of every trajectory into <traj>/features/orig.npy with "
                        "`python -m moca_jax.perception convert-feat --root <data.root>`, or encode the full "
@@ -95,14 +95,15 @@ def raw_images_encoder(cfg):
 
 def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequence[str] | None = None,
                      progress: bool = True, *, encoder: FrozenEncoder | None = None,
-                     frame_source: Callable[[dict, int], list] | None = None, raw_images: bool = False,
+                     frame_source: Callable[..., list] | None = None, raw_images: bool = False,
                      workers: int = 1) -> dict:
     """Extract (or complete) the features of `splits` under `root`; returns a summary dict.
 
     `encoder` defaults to the config's (`config_encoder(cfg)`, which makes the default weights when
     missing; with `raw_images`, `raw_images_encoder(cfg)`); `frame_source(traj, frame_size) ->
     frames` to the simulator's replay; `raw_images=True` reads ALFRED's `<traj>/raw_images/*.jpg`
-    instead (see the module docstring). `workers` threads read and augment the frames of the
+    instead (see the module docstring); an encoder that `needs_depth` gets frames from
+    `frame_source(traj, frame_size, depth=True)`. `workers` threads read and augment the frames of the
     next trajectories while the encoder runs.
     """
     root = Path(root or cfg.data.root)
@@ -112,6 +113,7 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
     if encoder is None:
         encoder = raw_images_encoder(cfg) if raw_images else config_encoder(cfg, progress=progress)
     with_instances = getattr(encoder, "needs_instances", False)
+    with_depth = getattr(encoder, "needs_depth", False)
     if raw_images and (frame_source is not None or with_instances):
         raise FeatureError("raw_images=True reads the frames from raw_images/*.jpg (RGB only): no frame_source, "
                            "and an encoder of RGB frames (perception.mode=resnet)")
@@ -156,11 +158,16 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
 
     def prepare(job):
         ref, todo, n, _ = job
-        raw = raw_image_frames(ref.dir, ref.load()) if raw_images else source(ref.load(), cfg.env.frame_size)
+        if raw_images:
+            raw = raw_image_frames(ref.dir, ref.load())
+        elif with_depth:  # only then: a frame source need not know of depth
+            raw = source(ref.load(), cfg.env.frame_size, depth=True)
+        else:
+            raw = source(ref.load(), cfg.env.frame_size)
         frames = resize_frames(_frames_array(raw, str(ref.path), n), encoder.image_size)
         variants = {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
         if with_instances:  # the augmented colours with the frames' own instances
-            variants = {v: [Frame(rgb, f.instances, f.objects) for rgb, f in zip(aug, raw)]
+            variants = {v: [Frame(rgb, f.instances, f.objects, f.depth) for rgb, f in zip(aug, raw)]
                         for v, aug in variants.items()}
         return variants
 

@@ -1,7 +1,8 @@
 """Frames with ground-truth instances for perception: from the simulator, or synthetic for tests.
 
 A frame here is what the simulator's `Observation` holds: `rgb` (H, W, 3) uint8, `instances`
-(H, W) int32 (0 = no interactable object), `objects` {instance_id: (object_id, class_name)}.
+(H, W) int32 (0 = no interactable object), `objects` {instance_id: (object_id, class_name)}
+and, where depth was rendered, `depth` (H, W) float32 metres.
 The encoder pretraining and the segmenter learn from frames of the TRAINING split only (its
 scenes are the seen ones); their reported quality is measured on `valid_unseen` frames.
 ALFRED's own frames (the full release's `raw_images/*.jpg`, RGB only) come from
@@ -29,11 +30,14 @@ class Frame:
     rgb: np.ndarray  # (H, W, 3) uint8
     instances: np.ndarray  # (H, W) int32
     objects: dict  # {instance_id: (object_id, class_name)}
+    depth: np.ndarray | None = None  # (H, W) float32 metres, where rendered
 
 
 def as_frame(obs) -> Frame:
     """An env Observation (or a Frame) as a Frame."""
-    return Frame(np.asarray(obs.rgb, np.uint8), np.asarray(obs.instances, np.int32), dict(obs.objects))
+    depth = getattr(obs, "depth", None)
+    return Frame(np.asarray(obs.rgb, np.uint8), np.asarray(obs.instances, np.int32), dict(obs.objects),
+                 None if depth is None else np.asarray(depth, np.float32))
 
 
 def class_map(instances: np.ndarray, objects: dict) -> np.ndarray:
@@ -57,16 +61,17 @@ def resize_labels(labels: np.ndarray, size: int) -> np.ndarray:
 # the simulator's frames
 
 
-def replay(traj: dict, frame_size: int) -> list[Frame]:
-    """The T+1 frames of a generated trajectory (the simulator re-renders them)."""
+def replay(traj: dict, frame_size: int, depth: bool = False) -> list[Frame]:
+    """The T+1 frames of a generated trajectory (the simulator re-renders them; with `depth`,
+    their depth too)."""
     try:
-        from moca_jax.env import iter_trajectory_frames
+        from moca_jax.env import Env, iter_trajectory_frames
     except ImportError as e:
         raise RuntimeError(f"the simulator (moca_jax.env.iter_trajectory_frames) is not available: {e}") from None
-    return [as_frame(o) for o in iter_trajectory_frames(traj, frame_size)]
+    return [as_frame(o) for o in iter_trajectory_frames(traj, frame_size, env=Env(frame_size, depth=depth))]
 
 
-def grounded_replay(scenes_dir: str | os.PathLike) -> Callable[[dict, int], list[Frame]]:
+def grounded_replay(scenes_dir: str | os.PathLike) -> Callable[..., list[Frame]]:
     """`replay` for ALFRED's trajectories on their rebuilt floor plans (`data.source=alfred_grounded`):
     the floor plans of `scenes_dir` are read once, each call renders one trajectory's T+1 frames."""
     try:
@@ -76,14 +81,14 @@ def grounded_replay(scenes_dir: str | os.PathLike) -> Callable[[dict, int], list
         raise RuntimeError(f"the simulator (moca_jax.env) is not available: {e}") from None
     floors = FloorPlans(scenes_dir)
 
-    def source(traj: dict, frame_size: int) -> list[Frame]:
-        env = Env(frame_size, grounded_scenes=floors)  # one per call: the callers' threads share none
+    def source(traj: dict, frame_size: int, depth: bool = False) -> list[Frame]:
+        env = Env(frame_size, grounded_scenes=floors, depth=depth)  # one per call: threads share none
         return [as_frame(o) for o in iter_trajectory_frames(traj, frame_size, env=env)]
 
     return source
 
 
-def config_frame_source(cfg, root: str | os.PathLike | None = None) -> Callable[[dict, int], list[Frame]] | None:
+def config_frame_source(cfg, root: str | os.PathLike | None = None) -> Callable[..., list[Frame]] | None:
     """The frames of the config's data source when they are not the simulator's own: the grounded
     source's rebuilt floor plans (None: `replay`, or no frames for ALFRED's features)."""
     if cfg.data.source == "alfred_grounded":

@@ -48,6 +48,7 @@ from moca_jax.alfred_spec import CLASSES, LOW_ACTIONS, STOP, class_id, class_lab
 from moca_jax.data import schema
 from moca_jax.data.features import FeatureError, FeatureStore
 from moca_jax.perception.frames import class_map, replay, trajectory_rng
+from moca_jax.perception.semantic import semantic_channels
 from moca_jax.util import format_table, progress_bar, write_json
 
 ACTION_LABELS: tuple[str, ...] = LOW_ACTIONS + (STOP,)
@@ -143,7 +144,7 @@ def expected_grid(cfg) -> tuple[int, int, int] | None:
         return None
     p = cfg.perception
     if p.mode == "semantic":
-        return (p.semantic_grid, p.semantic_grid, N_CLASSES + 3)
+        return (p.semantic_grid, p.semantic_grid, semantic_channels(p.semantic_depth))
     from moca_jax.perception.resnet import feature_channels, output_grid
 
     g = output_grid(p.image_size)

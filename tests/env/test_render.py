@@ -180,3 +180,50 @@ def test_env_task_queries_after_replay():
     assert replay.goal_conditions() == (0, 1) and not replay.goal_satisfied()  # held, not on a counter
     with pytest.raises(IndexError):
         replay.subgoal_satisfied(2)
+
+
+def test_depth_is_where_each_pixel_ray_meets_its_surface():
+    """Env(depth=True): on a hand-built room the depth of the far wall, the side wall, the floor
+    and a counter's front face equal the ray-plane distances worked out by hand; RGB and
+    instances are the same pixels as without depth."""
+    import math
+
+    from moca_jax.env.scene import CAMERA_HEIGHT, build_scene, new_object
+
+    size = 120
+    f, c = (size / 2) / math.tan(math.radians(45)), (size - 1) / 2  # THOR's 90 degree view
+    room = build_scene([], width=6.0, depth=6.0, scene_num=1, start=AgentPose(3.0, 0.5, 0, 0))
+    obs = Env(size, depth=True).reset_scene(room)
+    d = obs.depth
+    assert d.dtype == np.float32 and d.shape == (size, size) and not d.flags.writeable
+    assert d[size // 2, size // 2] == pytest.approx(5.5, rel=1e-5)  # the far wall, 5.5 m ahead
+    assert d[size // 2, 0] == pytest.approx(3.0 / (c / f), rel=1e-5)  # the left wall, 3 m aside
+    for row in (80, 100, size - 1):  # the floor, CAMERA_HEIGHT below the eye
+        assert d[row, size // 2] == pytest.approx(CAMERA_HEIGHT * f / (row - c), rel=1e-5)
+    assert Env(size).reset_scene(room).depth is None  # only when asked
+
+    counter = new_object("CounterTop", 3.0, 0.0, 2.0, size=(2.0, 0.92, 0.62))  # front face at z = 1.69
+    scene = build_scene([counter], width=6.0, depth=6.0, scene_num=1, start=AgentPose(3.0, 0.5, 0, 0))
+    with_depth, plain = Env(size, depth=True).reset_scene(scene), Env(size).reset_scene(scene)
+    assert with_depth.rgb.tobytes() == plain.rgb.tobytes()
+    assert with_depth.instances.tobytes() == plain.instances.tobytes()
+    iid = next(i for i, (oid, _) in with_depth.objects.items() if oid == counter.object_id)
+    mine = with_depth.instances == iid
+    assert with_depth.depth[mine].min() == pytest.approx(1.19, rel=1e-5)
+    # below the counter top's edge, the centre column sees the front face only
+    np.testing.assert_allclose(with_depth.depth[100:, size // 2], 1.19, rtol=1e-5)
+    assert mine[100:, size // 2].all()
+
+
+def test_depth_follows_the_camera():
+    """A step ahead towards the far wall brings it 0.25 m nearer; looking down brings the floor at
+    the bottom of the view nearer."""
+    from moca_jax.env.scene import build_scene
+
+    room = build_scene([], width=6.0, depth=6.0, scene_num=1, start=AgentPose(3.0, 0.5, 0, 0))
+    env = Env(S, depth=True)
+    centre = env.reset_scene(room).depth[S // 2, S // 2]
+    ahead = env.step("MoveAhead_25")[0].depth
+    assert ahead[S // 2, S // 2] == pytest.approx(centre - 0.25, rel=1e-5)
+    down = env.step("LookDown_15")[0].depth
+    assert down[-1, S // 2] < ahead[-1, S // 2] and down.min() >= 0.08 and down.max() <= 30.0

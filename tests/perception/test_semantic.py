@@ -12,7 +12,7 @@ from moca_jax.env import Env
 from moca_jax.env.scene import AgentPose, build_scene, new_object
 from moca_jax.perception.encoder import config_encoder
 from moca_jax.perception.frames import Frame, class_map
-from moca_jax.perception.semantic import N_CLASSES, SemanticEncoder, semantic_grid
+from moca_jax.perception.semantic import DEPTH_RANGE, N_CLASSES, SemanticEncoder, semantic_grid
 
 
 def _make_hand_frame() -> Frame:
@@ -44,6 +44,29 @@ def test_grid_equals_the_hand_computation():
     want[0, 0, -3:] = s * (4 * 90 / 9) / 255  # mean colour of the cell, each channel
     want[1, 0, -3:] = s * 180 / 255
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+
+
+def test_depth_channels_equal_the_hand_computation():
+    """The hand frame with a depth map: 1 m on the Apple, 2 m on the Mug pixel, 4 m on the
+    Fridge, 8 m (beyond DEPTH_RANGE, read as 5) elsewhere."""
+    f = _make_hand_frame()
+    depth = np.full((6, 6), 8.0, np.float32)
+    depth[f.instances == 1], depth[f.instances == 2], depth[f.instances == 3] = 1.0, 2.0, 4.0
+    s, R = 20.0, DEPTH_RANGE
+    got = semantic_grid(f.rgb, f.instances, f.objects, grid=2, scale=s, depth=depth)
+    assert got.shape == (2, 2, N_CLASSES + 5)
+    np.testing.assert_array_equal(got[..., :-2], semantic_grid(f.rgb, f.instances, f.objects, 2, s))
+    mean = np.array([[(4 * 1 + 5 * R) / 9, (2 + 8 * R) / 9], [4.0, R]]) / R
+    nearest = np.array([[1.0, 2.0], [4.0, R]]) / R  # an object's nearest pixel; none: R
+    np.testing.assert_allclose(got[..., -2], s * mean, rtol=1e-6)
+    np.testing.assert_allclose(got[..., -1], s * nearest, rtol=1e-6)
+    enc = SemanticEncoder(2, s, 6, depth=True)
+    assert enc.feature_shape == (2, 2, N_CLASSES + 5) and enc.meta != SemanticEncoder(2, s, 6).meta
+    np.testing.assert_array_equal(enc.encode([Frame(f.rgb, f.instances, f.objects, depth)])[0], got)
+    with pytest.raises(ValueError, match="rendered depth"):
+        enc.encode([f])  # a frame without depth
+    with pytest.raises(ValueError, match="differ in size"):
+        semantic_grid(f.rgb, f.instances, f.objects, 2, s, depth=depth[:5])
 
 
 def test_uneven_cells_and_errors():
@@ -81,6 +104,30 @@ def test_simulator_observation_features():
     np.testing.assert_array_equal(enc.encode([frame])[0], feats)
 
 
+def test_depth_features_from_replay_equal_those_when_acting():
+    """Extraction re-renders a trajectory (replay with depth); the agent encodes the Env's
+    observations: with perception.semantic_depth both give the same features, frame by frame."""
+    from moca_jax.alfred_spec import has_interaction
+    from moca_jax.env import expert_trajectory
+    from moca_jax.perception.frames import replay
+
+    size = 64
+    traj = expert_trajectory("train", 0, 0, frame_size=size)
+    enc = SemanticEncoder(4, 20.0, size, depth=True)
+    frames = replay(traj, size, depth=True)
+    env = Env(size, depth=True)
+    live = [env.reset(traj)]
+    for low in traj["plan"]["low_actions"][:8]:  # the walk up to the first interaction
+        action = low["discrete_action"]["action"]
+        if has_interaction(action):
+            break
+        live.append(env.step(action)[0])
+    assert len(live) > 2
+    np.testing.assert_array_equal(enc.encode(live), enc.encode(frames[:len(live)]))
+    with pytest.raises(ValueError, match="rendered depth"):
+        enc.encode(replay(traj, size)[:1])
+
+
 def test_config_switch():
     cfg = Config().replace("perception.mode=semantic", "perception.semantic_grid=5", "env.frame_size=100")
     enc = config_encoder(cfg)
@@ -90,3 +137,19 @@ def test_config_switch():
     base = Config()
     assert config_hash(base) == config_hash(base.replace("perception.mode=resnet"))
     assert config_hash(base) != config_hash(base.replace("perception.mode=semantic"))
+    assert config_hash(base) == config_hash(base.replace("perception.semantic_depth=false"))
+
+
+def test_depth_switch():
+    from moca_jax.config import ConfigError, validate
+    from moca_jax.evaluation.runner import env_kwargs
+
+    cfg = Config().replace("perception.mode=semantic", "perception.semantic_grid=5", "env.frame_size=100",
+                           "perception.semantic_depth=true")
+    validate(cfg)
+    enc = config_encoder(cfg)
+    assert enc.needs_depth and enc.feature_shape == (5, 5, N_CLASSES + 5)
+    assert env_kwargs(cfg, "unused") == {"depth": True}  # evaluation's envs render depth
+    assert env_kwargs(cfg.replace("perception.semantic_depth=false"), "unused") == {}
+    with pytest.raises(ConfigError, match="semantic_depth"):
+        validate(cfg.replace("perception.mode=resnet"))
