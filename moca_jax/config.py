@@ -163,6 +163,9 @@ class TrainConfig:
     # over its padded grid, real rows x the batch's longest real length (time buckets do not
     # change it); 'steps' = the number of real steps.
     loss_norm: str = "batch"
+    # What best_seen / best_unseen keep: 'loss', the lowest validation loss (MOCA); 'action_acc',
+    # the highest validation action accuracy (the epoch whose policy acts most like the expert's).
+    best_by: str = "loss"
     # Where runs are written; the run folder is <runs_dir>/<name> (name defaults to the config's).
     runs_dir: str = "runs"
     log_every: int = 10
@@ -462,6 +465,7 @@ _CHOICES = {
     "eval.subgoal_oe_feed": ("predicted", "executed"),
     "model.matmul_dtype": ("float32", "bfloat16"),
     "train.loss_norm": ("batch", "steps"),
+    "train.best_by": ("loss", "action_acc"),
     "eval.mask_shape": ("instance", "box"),
 }
 
@@ -471,7 +475,7 @@ _CHOICES = {
 LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode": "resnet",
                               "perception.semantic_grid": 7, "perception.semantic_scale": 20.0,
                               "perception.semantic_depth": False,
-                              "train.tensorboard": False, "train.loss_norm": "batch",
+                              "train.tensorboard": False, "train.loss_norm": "batch", "train.best_by": "loss",
                               "eval.mask_shape": "instance", "eval.class_choice": "argmax",
                               "data.max_valid_annotations": 0,
                               "data.length_grouping": 0, "data.alfred_root": "",

@@ -1,6 +1,7 @@
 """Orbax checkpoints of a run: `checkpoints/latest` (the full train state, to resume) and
 `checkpoints/best_seen` / `checkpoints/best_unseen` (parameters only, chosen by the lowest
-valid_seen / valid_unseen total loss, as MOCA selects its models).
+valid_seen / valid_unseen total loss, as MOCA selects its models, or with `train.best_by=action_acc`
+by the highest action accuracy).
 
 Each slot is an orbax `CheckpointManager` keeping one step: orbax writes a step to a temporary
 folder and renames it when complete, so a kill mid-save leaves the previous checkpoint intact.

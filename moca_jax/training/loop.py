@@ -389,12 +389,14 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
             for split in prepared.valid_splits:
                 record[split] = evaluate_split(comp, state, prepared, split, eval_bs, mesh, progress, guard=guard)
             for split, slot in (("valid_seen", "best_seen"), ("valid_unseen", "best_unseen")):
-                loss = record.get(split, {}).get("loss", math.nan)
-                if split in record and loss < ls.best[split]:
-                    ls.best[split] = loss
+                score = _selection_score(record.get(split, {}), t.best_by)
+                if split in record and score < ls.best[split]:
+                    ls.best[split] = score
                     record[slot] = True
                     ckpts.save(slot, ls.step, state.params,
-                               {"epoch": epoch, "step": ls.step, "loss": loss, "split": split})
+                               {"epoch": epoch, "step": ls.step, "loss": record[split].get("loss", math.nan),
+                                "split": split, "best_by": t.best_by,
+                                "action_acc": record[split].get("action_acc", math.nan)})
             record["eval_time_s"] = time.perf_counter() - epoch_start - train_time
             metrics.write(record)
             if progress and _is_primary():
@@ -417,10 +419,19 @@ def train(cfg: Config, run_dir: str | Path | None = None, progress: bool = True,
     return run_dir
 
 
+def _selection_score(valid: dict, best_by: str) -> float:
+    """What best_seen / best_unseen minimise (`train.best_by`): the validation loss, or minus the
+    action accuracy; NaN (never better) when the split has no such figure."""
+    if best_by == "action_acc":
+        return -valid.get("action_acc", math.nan)
+    return valid.get("loss", math.nan)
+
+
 @dataclass
 class LoopState:
     """What the loop carries from step to step besides the TrainState, and `latest` saves with it:
-    where it is (epoch, steps done in the epoch, global step), the best validation losses, the open
+    where it is (epoch, steps done in the epoch, global step), the best selection scores
+    (`_selection_score`: the validation losses, as MOCA), the open
     log window and its timer, and the last step's metrics, fetched one step late."""
 
     steps_per_epoch: int

@@ -109,3 +109,30 @@ def test_checkpoint_selection(tmp_path, monkeypatch):
     assert not np.array_equal(p_seen[k], p_unseen[k])  # different epochs' weights
     for name in p_latest:  # best_unseen is the final epoch: the same weights as latest
         np.testing.assert_array_equal(p_unseen[name], p_latest[name])
+
+
+def test_checkpoint_selection_by_action_accuracy(tmp_path, monkeypatch):
+    """train.best_by=action_acc: best_seen / best_unseen follow the highest action accuracy,
+    whatever the loss does."""
+    scripted = {"valid_seen": [(3.0, 0.70), (1.0, 0.80), (2.0, 0.85)],
+                "valid_unseen": [(3.0, 0.75), (4.0, 0.90), (2.5, 0.60)]}
+    calls = {"valid_seen": 0, "valid_unseen": 0}
+
+    def fake_eval(comp, state, prepared, split, batch_size, mesh, progress, guard=None):
+        loss, acc = scripted[split][calls[split]]
+        calls[split] += 1
+        return {"loss": loss, "action_acc": acc}
+
+    monkeypatch.setattr(loop, "evaluate_split", fake_eval)
+    cfg = make_tiny_config(tmp_path, "train.epochs=3", "train.best_by=action_acc")
+    run = loop.train(cfg, tmp_path / "run", progress=False, prepared=make_synthetic_prepared(tmp_path))
+    ckpts = RunCheckpoints(run, create=False)
+    try:
+        seen, unseen = ckpts.meta("best_seen"), ckpts.meta("best_unseen")
+    finally:
+        ckpts.close()
+    assert (seen["epoch"], seen["action_acc"], seen["best_by"]) == (2, 0.85, "action_acc")
+    assert (unseen["epoch"], unseen["action_acc"], unseen["loss"]) == (1, 0.90, 4.0)
+    valid = [r for r in read_metrics(run) if r["kind"] == "valid"]
+    assert [r.get("best_seen", False) for r in valid] == [True, True, True]
+    assert [r.get("best_unseen", False) for r in valid] == [True, True, False]
