@@ -138,4 +138,5 @@ class SemanticEncoder:
     __call__ = encode
 
 
-__all__ = ["SemanticEncoder", "semantic_grid", "semantic_channels", "cell_edges", "N_CLASSES", "SEMANTIC_VERSION", "DEPTH_RANGE"]
+__all__ = ["SemanticEncoder", "semantic_grid", "semantic_channels", "cell_edges", "N_CLASSES", "SEMANTIC_VERSION",
+           "DEPTH_RANGE"]
