@@ -42,7 +42,7 @@ def _percentiles(xs) -> tuple[float, float]:
 
 
 def run(args) -> list[dict]:
-    depths = {"off": (False,), "on": (True,), "both": (False, True)}[getattr(args, "env_depth", "off")]
+    depths = {"off": (False,), "on": (True,), "both": (False, True)}[args.env_depth]
     rows = []
     for depth in depths:
         rows += _run(args, depth)

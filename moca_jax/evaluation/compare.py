@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Sequence
 
 from moca_jax.evaluation.runner import META_FILE
-from moca_jax.evaluation.store import ResultsLogError, SplitLogs
+from moca_jax.evaluation.store import ResultsLogError, SplitLogs, log_names
 from moca_jax.sweep.stats import paired_proportion_difference_interval
 from moca_jax.util import format_table, write_json
 
@@ -107,13 +107,6 @@ class Comparison:
     pooled: Paired | None  # the task logs (not the subgoal ones) together, when there are several
     by_type: dict[str, list[Paired]]  # per log: per task type, or per subgoal type
     settings: dict[str, tuple]  # eval_meta.json keys whose values differ: key -> (A's, B's)
-
-
-def log_names(eval_dir: Path) -> list[str]:
-    """The logs an evaluation folder holds: `valid_seen`, `valid_seen.subgoals`, ... (the
-    `.part<i>` files of a multi-process evaluation belong to their log)."""
-    names = {p.name[: -len(".jsonl")] for p in eval_dir.glob("*.jsonl")}
-    return sorted(n for n in names if ".part" not in n)
 
 
 def _load(eval_dir: Path, name: str) -> dict[tuple, dict]:

@@ -461,7 +461,7 @@ def env_kwargs(cfg: Config, data_root) -> dict:
     `depth=True` when the perception reads depth (`perception.semantic_depth`). Keys are given
     only when needed, so that factories which know neither still work."""
     kwargs: dict = {}
-    if cfg.perception.mode == "semantic" and cfg.perception.semantic_depth:
+    if cfg.perception.semantic_depth:  # validate(): only with perception.mode='semantic'
         kwargs["depth"] = True
     if cfg.data.source == "alfred_grounded":
         from moca_jax.env.grounded_data import scenes_dir

@@ -72,6 +72,13 @@ class ResultsLog:
             os.fsync(f.fileno())
 
 
+def log_names(eval_dir: str | os.PathLike) -> list[str]:
+    """The logs an evaluation folder holds: `valid_seen`, `valid_seen.subgoals`, ... (the
+    `.part<i>` files of a multi-process evaluation belong to their log)."""
+    names = {p.name[: -len(".jsonl")] for p in Path(eval_dir).glob("*.jsonl")}
+    return sorted(n for n in names if ".part" not in n)
+
+
 class SplitLogs:
     """The result files of one split (`name` = `<split>` or `<split>.subgoals`) in `out_dir`:
     `<name>.jsonl` and any `<name>.part<i>.jsonl`; `writer(i)` is process i's file."""

@@ -24,7 +24,8 @@ from typing import Sequence
 
 from moca_jax.alfred_spec import has_interaction
 from moca_jax.evaluation.runner import META_FILE, load_traj
-from moca_jax.evaluation.store import ResultsLogError, SplitLogs
+from moca_jax.config import ConfigError, read_config_json
+from moca_jax.evaluation.store import ResultsLogError, SplitLogs, log_names
 from moca_jax.util import format_table, write_json
 
 MOVE = "MoveAhead_25"
@@ -97,15 +98,14 @@ class WalkTable:
 
 
 def data_root_of(eval_dir: Path) -> Path:
-    """The data root of the run an evaluation folder evaluated (eval_meta.json -> config.json)."""
-    meta_path = eval_dir / META_FILE
+    """The data root of the run an evaluation folder evaluated (eval_meta.json -> config.json),
+    as `evaluate.py` reads it (a relative root is relative to the working folder)."""
     try:
-        run_dir = Path(json.loads(meta_path.read_text())["run_dir"])
-        root = Path(json.loads((run_dir / "config.json").read_text())["data"]["root"])
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        run_dir = Path(json.loads((eval_dir / META_FILE).read_text())["run_dir"])
+        return Path(read_config_json(run_dir / "config.json").data.root)
+    except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
         raise WalksError(f"{eval_dir}: cannot tell its data root from {META_FILE} and the run's config.json "
                          f"({type(e).__name__}: {e}); give it with --data") from None
-    return root if root.is_absolute() else run_dir.parent.parent / root
 
 
 def walk_tables(eval_dir: str | Path, data_root: str | Path | None = None, splits: Sequence[str] = (),
@@ -115,8 +115,7 @@ def walk_tables(eval_dir: str | Path, data_root: str | Path | None = None, split
     if not eval_dir.is_dir():
         raise WalksError(f"{eval_dir}: no such evaluation folder")
     root = Path(data_root) if data_root else data_root_of(eval_dir)
-    names = sorted({p.name[: -len(".jsonl")] for p in eval_dir.glob("*.jsonl")})
-    names = [n for n in names if ".part" not in n and ".subgoals" not in n and (not splits or n in splits)]
+    names = [n for n in log_names(eval_dir) if ".subgoals" not in n and (not splits or n in splits)]
     if not names:
         raise WalksError(f"{eval_dir}: no episode logs (<split>.jsonl){' for ' + ', '.join(splits) if splits else ''}")
     tables = []

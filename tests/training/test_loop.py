@@ -79,24 +79,31 @@ def test_resume_with_other_config_is_refused(uninterrupted, tmp_path):
     assert "train.epochs" not in msg
 
 
-def test_checkpoint_selection(tmp_path, monkeypatch):
-    """best_seen / best_unseen follow the lowest valid_seen / valid_unseen total loss."""
-    scripted = {"valid_seen": [3.0, 1.0, 2.0], "valid_unseen": [3.0, 4.0, 2.5]}
+def _train_with_scripted_validation(tmp_path, monkeypatch, scripted: dict, *overrides: str):
+    """A 3-epoch run whose validation returns `scripted[split][epoch]` (a dict of figures);
+    (the run folder, best_seen's meta, best_unseen's meta)."""
     calls = {"valid_seen": 0, "valid_unseen": 0}
 
     def fake_eval(comp, state, prepared, split, batch_size, mesh, progress, guard=None):
-        loss = scripted[split][calls[split]]
+        figures = scripted[split][calls[split]]
         calls[split] += 1
-        return {"loss": loss}
+        return figures
 
     monkeypatch.setattr(loop, "evaluate_split", fake_eval)
-    cfg = make_tiny_config(tmp_path, "train.epochs=3")
+    cfg = make_tiny_config(tmp_path, "train.epochs=3", *overrides)
     run = loop.train(cfg, tmp_path / "run", progress=False, prepared=make_synthetic_prepared(tmp_path))
     ckpts = RunCheckpoints(run, create=False)
     try:
-        seen, unseen = ckpts.meta("best_seen"), ckpts.meta("best_unseen")
+        return run, ckpts.meta("best_seen"), ckpts.meta("best_unseen")
     finally:
         ckpts.close()
+
+
+def test_checkpoint_selection(tmp_path, monkeypatch):
+    """best_seen / best_unseen follow the lowest valid_seen / valid_unseen total loss."""
+    scripted = {"valid_seen": [3.0, 1.0, 2.0], "valid_unseen": [3.0, 4.0, 2.5]}
+    run, seen, unseen = _train_with_scripted_validation(
+        tmp_path, monkeypatch, {k: [{"loss": v} for v in vs] for k, vs in scripted.items()})
     assert (seen["epoch"], seen["loss"]) == (1, 1.0)
     assert (unseen["epoch"], unseen["loss"]) == (2, 2.5)
     valid = [r for r in read_metrics(run) if r["kind"] == "valid"]
@@ -116,21 +123,8 @@ def test_checkpoint_selection_by_action_accuracy(tmp_path, monkeypatch):
     whatever the loss does."""
     scripted = {"valid_seen": [(3.0, 0.70), (1.0, 0.80), (2.0, 0.85)],
                 "valid_unseen": [(3.0, 0.75), (4.0, 0.90), (2.5, 0.60)]}
-    calls = {"valid_seen": 0, "valid_unseen": 0}
-
-    def fake_eval(comp, state, prepared, split, batch_size, mesh, progress, guard=None):
-        loss, acc = scripted[split][calls[split]]
-        calls[split] += 1
-        return {"loss": loss, "action_acc": acc}
-
-    monkeypatch.setattr(loop, "evaluate_split", fake_eval)
-    cfg = make_tiny_config(tmp_path, "train.epochs=3", "train.best_by=action_acc")
-    run = loop.train(cfg, tmp_path / "run", progress=False, prepared=make_synthetic_prepared(tmp_path))
-    ckpts = RunCheckpoints(run, create=False)
-    try:
-        seen, unseen = ckpts.meta("best_seen"), ckpts.meta("best_unseen")
-    finally:
-        ckpts.close()
+    figures = {k: [{"loss": loss, "action_acc": acc} for loss, acc in vs] for k, vs in scripted.items()}
+    run, seen, unseen = _train_with_scripted_validation(tmp_path, monkeypatch, figures, "train.best_by=action_acc")
     assert (seen["epoch"], seen["action_acc"], seen["best_by"]) == (2, 0.85, "action_acc")
     assert (unseen["epoch"], unseen["action_acc"], unseen["loss"]) == (1, 0.90, 4.0)
     valid = [r for r in read_metrics(run) if r["kind"] == "valid"]
