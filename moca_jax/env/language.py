@@ -130,7 +130,7 @@ _IN_CLASSES = frozenset({
     "Dresser", "Kettle",
 })
 
-_NUMBER_WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine",
+NUMBER_WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine",
                  "ten", "eleven", "twelve")
 
 
@@ -261,11 +261,11 @@ def _turn_phrase(ann: _Annotator, side: str) -> str:
 
 
 def _forward_phrase(ann: _Annotator, n: int) -> str:
-    if ann.precise and n < len(_NUMBER_WORDS):
+    if ann.precise and n < len(NUMBER_WORDS):
         steps = "step" if n == 1 else "steps"
-        return ann.pick((f"walk forward {_NUMBER_WORDS[n]} {steps}",
-                         f"take {_NUMBER_WORDS[n]} {steps} forward",
-                         f"go {_NUMBER_WORDS[n]} {steps} ahead"))
+        return ann.pick((f"walk forward {NUMBER_WORDS[n]} {steps}",
+                         f"take {NUMBER_WORDS[n]} {steps} forward",
+                         f"go {NUMBER_WORDS[n]} {steps} ahead"))
     if n == 1:
         return ann.pick(("take a step forward", "step forward", "move ahead a step"))
     if n <= 4:

@@ -8,14 +8,17 @@ episode log's `actions` (`evaluate.py --out`), the expert's from the trajectory'
 walk at the expert's step is what most failed episodes turn on (docs/results.md), so the table
 counts, per split and outcome, the walks equal to the expert's, how many MoveAheads the agent's
 walk has against the expert's (fewer, as many, 1-4 more, 5 or more more), and the episodes whose
-first interaction failed. The data root defaults to the one the evaluated run was trained on
-(`eval_meta.json`'s run folder, its `config.json`).
+first interaction failed. `--by-instruction` splits each outcome by whether the annotation's
+first step counts its steps ("walk forward nine steps") or not ("walk forward a bit"), which
+tells a policy that cannot count from one that cannot see where to stop. The data root defaults
+to the one the evaluated run was trained on (`eval_meta.json`'s run folder, its `config.json`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from collections import Counter
 from dataclasses import dataclass, field
@@ -25,11 +28,14 @@ from typing import Sequence
 from moca_jax.alfred_spec import has_interaction
 from moca_jax.evaluation.runner import META_FILE, load_traj
 from moca_jax.config import ConfigError, read_config_json
+from moca_jax.env.language import NUMBER_WORDS
 from moca_jax.evaluation.store import ResultsLogError, SplitLogs, log_names
 from moca_jax.util import format_table, write_json
 
 MOVE = "MoveAhead_25"
 BINS = ("fewer", "as many", "1-4 more", "5+ more")
+COUNTED, UNCOUNTED = "counts steps", "no count"
+_STEP_COUNT = re.compile(r"\b(?:" + "|".join(NUMBER_WORDS[1:]) + r"|\d+) steps?\b", re.IGNORECASE)
 
 
 class WalksError(ValueError):
@@ -44,6 +50,18 @@ def first_walk(actions: Sequence[str]) -> list[str]:
             break
         walk.append(a)
     return walk
+
+
+def counts_steps(desc: str) -> bool:
+    """Whether an instruction names a number of steps ("take three steps forward")."""
+    return bool(_STEP_COUNT.search(desc))
+
+
+def first_step_desc(traj: dict, repeat_idx: int) -> str:
+    """The first step's description in the episode's annotation ('' when it has none)."""
+    anns = traj.get("turk_annotations", {}).get("anns") or []
+    descs = anns[repeat_idx].get("high_descs") or [] if 0 <= repeat_idx < len(anns) else []
+    return descs[0] if descs else ""
 
 
 def move_bin(agent_moves: int, expert_moves: int) -> str:
@@ -64,6 +82,7 @@ class Walk:
     agent_moves: int
     expert_moves: int
     first_interaction_failed: bool  # False also when the agent never interacted
+    counted: bool = False  # the annotation's first step counts its steps
 
     @classmethod
     def of(cls, record: dict, traj: dict) -> "Walk":
@@ -72,7 +91,8 @@ class Walk:
         expert = first_walk([low["discrete_action"]["action"] for low in traj["plan"]["low_actions"]])
         after = steps[len(agent)] if len(agent) < len(steps) else None
         return cls(bool(record.get("success")), agent == expert, agent.count(MOVE), expert.count(MOVE),
-                   after is not None and not after[1])
+                   after is not None and not after[1],
+                   counts_steps(first_step_desc(traj, int(record.get("repeat_idx") or 0))))
 
     @property
     def bin(self) -> str:
@@ -86,11 +106,20 @@ class WalkTable:
     failed: list[Walk] = field(default_factory=list)
     succeeded: list[Walk] = field(default_factory=list)
 
-    def rows(self) -> list[dict]:
-        out = []
+    def rows(self, by_instruction: bool = False) -> list[dict]:
+        """One row per outcome, or per outcome and instruction kind (COUNTED, UNCOUNTED)."""
+        groups = []
         for outcome, walks in (("failed", self.failed), ("succeeded", self.succeeded)):
+            if by_instruction:
+                groups += [(outcome, kind, [w for w in walks if w.counted == (kind == COUNTED)])
+                           for kind in (COUNTED, UNCOUNTED)]
+            else:
+                groups.append((outcome, None, walks))
+        out = []
+        for outcome, kind, walks in groups:
             bins = Counter(w.bin for w in walks)
-            out.append({"log": self.name, "episodes": f"{outcome} {len(walks)}",
+            out.append({"log": self.name, **({"instruction": kind} if kind else {}),
+                        "episodes": f"{outcome} {len(walks)}",
                         "walk as the expert's": sum(w.same for w in walks),
                         **{f"MoveAheads: {b}": bins.get(b, 0) for b in BINS},
                         "first interaction failed": sum(w.first_interaction_failed for w in walks)})
@@ -144,6 +173,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("eval_dirs", nargs="+", metavar="EVAL_DIR", help="evaluate.py output folders")
     p.add_argument("--data", help="data root holding the episodes' trajectories (default: the evaluated run's)")
     p.add_argument("--split", action="append", default=[], help="only this split (repeatable)")
+    p.add_argument("--by-instruction", action="store_true",
+                   help="split each outcome by whether the annotation's first step counts its steps")
     p.add_argument("--json", metavar="FILE", help="also write the table's rows as JSON")
     args = p.parse_args(argv)
     try:
@@ -151,7 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except WalksError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    rows = [r for t in tables for r in t.rows()]
+    rows = [r for t in tables for r in t.rows(args.by_instruction)]
     print(format_table(rows))
     if args.json:
         write_json(args.json, rows)

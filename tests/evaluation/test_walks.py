@@ -5,7 +5,7 @@ import json
 import pytest
 
 from moca_jax.evaluation.store import ResultsLog
-from moca_jax.evaluation.walks import WalksError, first_walk, main, move_bin, walk_tables
+from moca_jax.evaluation.walks import WalksError, counts_steps, first_walk, main, move_bin, walk_tables
 
 from tests.evaluation.fakes import make_traj, write_dataset
 
@@ -56,6 +56,27 @@ def test_counts_per_outcome(tmp_path):
     assert walk_tables(out)[0].rows() == table.rows()
     assert main([str(out), "--json", str(tmp_path / "w.json")]) == 0
     assert json.loads((tmp_path / "w.json").read_text())[0]["MoveAheads: 5+ more"] == 1
+
+
+def test_split_by_instruction(tmp_path):
+    assert counts_steps("Take three steps forward, then turn left.") and counts_steps("go 12 steps ahead")
+    assert counts_steps("Walk forward one step.") and not counts_steps("Walk forward a bit, then a few steps.")
+    trajs = [make_traj(f"e{i}", EXPERT) for i in range(2)]
+    trajs[0]["turk_annotations"]["anns"] = [{"task_desc": "do it", "high_descs": ["Go nine steps ahead."]},
+                                            {"task_desc": "do it", "high_descs": ["Walk forward a bit."]}]
+    root = write_dataset(tmp_path / "data", {"valid_seen": trajs})
+    task = json.loads((root / "splits.json").read_text())["valid_seen"][0]["task"]
+    overshoot = [(M, True)] * 4 + [(L, True), (M, True), (P, False)]
+    episodes = [dict(_episode(task, overshoot, False), repeat_idx=r) for r in (0, 1)]  # the two annotations
+    out = tmp_path / "eval"
+    out.mkdir()
+    ResultsLog(out / "valid_seen.jsonl").append(episodes)
+    (table,) = walk_tables(out, root)
+    counted, uncounted, *succeeded = table.rows(by_instruction=True)
+    for row, kind in ((counted, "counts steps"), (uncounted, "no count")):
+        assert (row["instruction"], row["episodes"], row["MoveAheads: 1-4 more"]) == (kind, "failed 1", 1)
+    assert [r["episodes"] for r in succeeded] == ["succeeded 0", "succeeded 0"]
+    assert "instruction" not in table.rows()[0] and table.rows()[0]["episodes"] == "failed 2"
 
 
 def test_errors_name_the_folder(tmp_path, capsys):
