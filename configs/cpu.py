@@ -3,9 +3,13 @@
 Against `configs/quick.py`: 4,000 expert trajectories (12,000 annotations, with one colour-swap
 variant each) instead of 1,000, and 3 epochs of 3,000 steps of batch 8 (9,000 steps; quick:
 2,250), lr 1e-3 with the x0.1 step after 2; batches of similar lengths, as in quick.py. 40
-trajectories per validation split (120 episodes). Measured (docs/results.md, lever rows 16-23):
-19.17-26.67 % Task seen and 20.83-27.50 % unseen over three trainings; 29 min 27 s end to end
-on a 2-core EPYC of family 26, 1 h 22 min on the older AVX2 one under load.
+trajectories per validation split (120 episodes). `best_seen` / `best_unseen` are the
+checkpoints of the highest validation action accuracy (`train.best_by=action_acc`), not MOCA's
+lowest loss: the loss rises with the class head's confidence while accuracy still climbs, and
+picked the weaker checkpoint of one training in four. Measured (docs/results.md, lever rows
+16-26): 22.50-27.50 % Task seen (25.42 % mean) and 25.00-31.67 % unseen over four trainings;
+29 min 27 s end to end on a 2-core EPYC of family 26, 1 h 22 min on the older AVX2 one under
+load.
 
 Both configs depart from MOCA in the same named switches (README, "Faithful by default"),
 chiefly `perception.mode='semantic'`: privileged per-cell class occupancy from the simulator's
@@ -27,5 +31,6 @@ def get_config() -> Config:
     cfg.data.sim_trajectories = {"train": 4000, "valid_seen": 40, "valid_unseen": 40}
     cfg.train.epochs = 3
     cfg.train.lr_decay_epochs = 2
+    cfg.train.best_by = "action_acc"
     cfg.eval.batch_episodes = 20
     return cfg

@@ -24,4 +24,6 @@ def get_config() -> Config:
     cfg.data.sim_trajectories = {"train": 2000, "valid_seen": 40, "valid_unseen": 40}
     cfg.train.epochs = 3
     cfg.train.lr_decay_epochs = 2
+    # MOCA's checkpoint choice, as every kept sweep run was trained with (cpu.py selects by accuracy)
+    cfg.train.best_by = "loss"
     return cfg
