@@ -131,7 +131,7 @@ _IN_CLASSES = frozenset({
 })
 
 NUMBER_WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine",
-                 "ten", "eleven", "twelve")
+                "ten", "eleven", "twelve")
 
 
 def camel_words(cls: str) -> str:

@@ -60,7 +60,9 @@ def counts_steps(desc: str) -> bool:
 def first_step_desc(traj: dict, repeat_idx: int) -> str:
     """The first step's description in the episode's annotation ('' when it has none)."""
     anns = traj.get("turk_annotations", {}).get("anns") or []
-    descs = anns[repeat_idx].get("high_descs") or [] if 0 <= repeat_idx < len(anns) else []
+    if not 0 <= repeat_idx < len(anns):
+        return ""
+    descs = anns[repeat_idx].get("high_descs") or []
     return descs[0] if descs else ""
 
 
