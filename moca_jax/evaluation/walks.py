@@ -110,22 +110,21 @@ class WalkTable:
 
     def rows(self, by_instruction: bool = False) -> list[dict]:
         """One row per outcome, or per outcome and instruction kind (COUNTED, UNCOUNTED)."""
-        groups = []
-        for outcome, walks in (("failed", self.failed), ("succeeded", self.succeeded)):
-            if by_instruction:
-                groups += [(outcome, kind, [w for w in walks if w.counted == (kind == COUNTED)])
-                           for kind in (COUNTED, UNCOUNTED)]
-            else:
-                groups.append((outcome, None, walks))
+        kinds = (COUNTED, UNCOUNTED) if by_instruction else (None,)
         out = []
-        for outcome, kind, walks in groups:
-            bins = Counter(w.bin for w in walks)
-            out.append({"log": self.name, **({"instruction": kind} if kind else {}),
-                        "episodes": f"{outcome} {len(walks)}",
-                        "walk as the expert's": sum(w.same for w in walks),
-                        **{f"MoveAheads: {b}": bins.get(b, 0) for b in BINS},
-                        "first interaction failed": sum(w.first_interaction_failed for w in walks)})
+        for outcome, all_walks in (("failed", self.failed), ("succeeded", self.succeeded)):
+            for kind in kinds:
+                walks = [w for w in all_walks if kind is None or w.counted == (kind == COUNTED)]
+                out.append(self._row(outcome, kind, walks))
         return out
+
+    def _row(self, outcome: str, kind: str | None, walks: list[Walk]) -> dict:
+        bins = Counter(w.bin for w in walks)
+        return {"log": self.name, **({"instruction": kind} if kind else {}),
+                "episodes": f"{outcome} {len(walks)}",
+                "walk as the expert's": sum(w.same for w in walks),
+                **{f"MoveAheads: {b}": bins.get(b, 0) for b in BINS},
+                "first interaction failed": sum(w.first_interaction_failed for w in walks)}
 
 
 def data_root_of(eval_dir: Path) -> Path:
