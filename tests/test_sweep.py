@@ -102,26 +102,40 @@ def test_claims_are_checked_over_seeds_or_else_episodes():
     assert by_claim["(a) > z"]["verdict"] == "not run yet"
 
 
-def test_claims_pair_the_episodes_both_rows_ran():
-    # One seed each, the same 100 episodes: a wins 12 that b loses, b wins 2 that a loses
-    # (a 30/100, b 20/100). Paired, +10 +- 7.19 holds; unpaired (+10 +- 11.88) it would not.
+def _paired_rows(seeds):
+    # The same 100 episodes in every seed: a wins 12 that b loses, b wins 2 that a loses
+    # (a 30/100, b 20/100).
     keys = [f"task{i}#0" for i in range(100)]
     a_won = set(range(18)) | set(range(20, 32))
     b_won = set(range(18)) | {18, 19}
     rows = []
     for key, won in (("a", a_won), ("b", b_won)):
-        row = _claim_row(key, [len(won) / 100])
-        row["runs"][0]["seed"] = 123
-        row["runs"][0]["episodes"] = {"valid_seen": {k: int(i in won) for i, k in enumerate(keys)}}
+        row = _claim_row(key, [len(won) / 100] * len(seeds))
+        for run, seed in zip(row["runs"], seeds):
+            run["seed"] = seed
+            run["episodes"] = {"valid_seen": {k: int(i in won) for i, k in enumerate(keys)}}
         rows.append(row)
+    return rows
+
+
+def test_claims_pair_the_episodes_both_rows_ran():
     preset = sweep.Preset("t", "t", (), claims=(("a", "b"),))
+    # one seed: paired, +10 +- 7.19 holds; unpaired (+10 +- 11.88) it would not
+    rows = _paired_rows([123])
     (line,) = claim_rows(preset, rows, ("valid_seen",))
     assert line["interval"] == "paired episodes (100)" and line["verdict"] == "holds"
     assert line["ours"] == "+10.00 ± 7.19"
+    assert line["paired"] == "+10.00 ± 7.19 over 100: holds" and line["won / lost"] == "12 / 2"
     # episodes that differ between the rows (or a run without them): unpaired
     rows[1]["runs"][0]["episodes"]["valid_seen"] = {f"other{i}#0": 0 for i in range(100)}
     (line,) = claim_rows(preset, rows, ("valid_seen",))
     assert line["interval"] == "episodes (100 / 100)" and line["verdict"] == "cannot be separated"
+    assert line["paired"] == "-" and line["won / lost"] == "-"
+    # two seeds a side: the verdict is over seeds, and the pairs are counted over both seeds
+    (line,) = claim_rows(preset, _paired_rows([123, 124]), ("valid_seen",))
+    assert line["interval"] == "seeds (2 / 2)" and line["ours"] == "+10.00 ± 0.00"
+    assert line["paired"].startswith("+10.00 ± ") and line["paired"].endswith(" over 200: holds")
+    assert line["won / lost"] == "24 / 4"
 
 
 # ----------------------------------------------------------------------------------------------

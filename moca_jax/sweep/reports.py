@@ -187,13 +187,20 @@ def _paired(x: dict, y: dict, split: str) -> tuple[int, int, int] | None:
     return (only_x, only_y, n) if n else None
 
 
+def _verdict(diff: float, half: float) -> str:
+    return "holds" if diff - half > 0 else "reversed" if diff + half < 0 else "cannot be separated"
+
+
 def claim_rows(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...]) -> list[dict]:
     """Each of the paper's claims "x > y" (Task SR) per split: our difference with its 95 %
     interval and the verdict: it holds (the interval lies above 0), it is reversed (below 0), or
     the rows cannot be separated. Over seeds (Welch) where both rows have 2 or more, otherwise
     over the episodes pooled across seeds (evaluation noise only: says so in the `interval` column):
     paired episode by episode where both rows ran the same seeds on the same episodes, as every
-    row of a sweep does, else as independent samples."""
+    row of a sweep does, else as independent samples. Wherever the episodes pair, the `paired`
+    column gives that interval and verdict too, and `won / lost` the episodes only x, only y
+    completed: with several seeds it is narrower than the seeds' interval, since it holds the
+    evaluation's noise and only part of the seeds'."""
     by_key = {r["key"]: r for r in summary_rows}
     out = []
     for better, worse in preset.claims:
@@ -207,23 +214,30 @@ def claim_rows(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...]
             sx = x and x["summary"].get(split, {}).get("success_rate")
             sy = y and y["summary"].get(split, {}).get("success_rate")
             if not sx or not sy:
-                out.append({**line, "ours": "-", "interval": "-", "verdict": "not run yet"})
+                out.append({**line, "ours": "-", "interval": "-", "verdict": "not run yet",
+                            "paired": "-", "won / lost": "-"})
                 continue
+            pairs = _paired(x, y, split)
+            paired = None
+            if pairs is not None:
+                d, h = paired_proportion_difference_interval(*pairs)
+                paired = (100.0 * d, 100.0 * h)
             diff, half = difference_interval(sx["values"], sy["values"])
             interval = f"seeds ({sx['n']} / {sy['n']})"
             if half is None:
-                paired = _paired(x, y, split)
                 if paired is not None:
-                    diff, half = paired_proportion_difference_interval(*paired)
-                    interval = f"paired episodes ({paired[2]})"
+                    diff, half = paired
+                    interval = f"paired episodes ({pairs[2]})"
                 else:
                     (k1, n1), (k2, n2) = _successes(x, split), _successes(y, split)
                     diff, half = proportion_difference_interval(k1, n1, k2, n2)
                     interval = f"episodes ({n1} / {n2})"
-                diff, half = 100.0 * diff, 100.0 * half
-            verdict = ("holds" if diff - half > 0 else "reversed" if diff + half < 0
-                       else "cannot be separated")
-            out.append({**line, "ours": f"{diff:+.2f} ± {half:.2f}", "interval": interval, "verdict": verdict})
+                    diff, half = 100.0 * diff, 100.0 * half
+            out.append({**line, "ours": f"{diff:+.2f} ± {half:.2f}", "interval": interval,
+                        "verdict": _verdict(diff, half),
+                        "paired": (f"{paired[0]:+.2f} ± {paired[1]:.2f} over {pairs[2]}: {_verdict(*paired)}"
+                                   if paired else "-"),
+                        "won / lost": f"{pairs[0]} / {pairs[1]}" if pairs else "-"})
     return out
 
 
@@ -244,7 +258,10 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
                   "Interval over `seeds`: Welch's t over the rows' seeds. Over `paired episodes`: "
                   "Agresti-Min over the episodes both rows ran (same seeds, same episodes); over "
                   "`episodes`: Agresti-Caffo over each row's episodes. The episode intervals hold the "
-                  "evaluation's noise only, not the training seed's.", "",
+                  "evaluation's noise only, not the training seed's. `paired`: the paired interval and "
+                  "its verdict wherever the episodes pair (with several seeds it treats their episodes "
+                  "as one sample); `won / lost`: the episodes only the first row, only the second "
+                  "completed.", "",
                   format_table(claim_rows(preset, summary_rows, splits)), ""]
     times = []
     for r in summary_rows:
