@@ -136,6 +136,12 @@ def test_claims_pair_the_episodes_both_rows_ran():
     assert line["interval"] == "seeds (2 / 2)" and line["ours"] == "+10.00 ± 0.00"
     assert line["paired"].startswith("+10.00 ± ") and line["paired"].endswith(" over 200: holds")
     assert line["won / lost"] == "24 / 4"
+    # a sweep still running: b has one of a's two seeds, so the pairs are those of the seed both ran
+    rows = _paired_rows([123, 124])
+    del rows[1]["runs"][1]
+    rows[1]["summary"]["valid_seen"]["success_rate"] = {"values": [20.0], "n": 1}
+    (line,) = claim_rows(preset, rows, ("valid_seen",))
+    assert line["interval"] == "paired episodes (100)" and line["ours"] == "+10.00 ± 7.19"
 
 
 # ----------------------------------------------------------------------------------------------

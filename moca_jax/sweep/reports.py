@@ -163,8 +163,9 @@ def _successes(row: dict, split: str) -> tuple[int, int]:
 
 
 def _paired(x: dict, y: dict, split: str) -> tuple[int, int, int] | None:
-    """(episodes won by x only, by y only, pairs) over the (seed, episode) pairs both rows ran,
-    or None unless every finished run of both rows has its episodes and the seeds match."""
+    """(episodes won by x only, by y only, pairs) over the (seed, episode) pairs both rows ran
+    (the seeds both have finished: a sweep still running pairs what it has), or None unless every
+    finished run of both rows has its episodes and the common seeds ran the same episodes."""
     runs = {}
     for side, row in enumerate((x, y)):
         for run in row["runs"]:
@@ -174,10 +175,11 @@ def _paired(x: dict, y: dict, split: str) -> tuple[int, int, int] | None:
             if outcomes is None:
                 return None
             runs.setdefault(run.get("seed"), [None, None])[side] = outcomes
-    if not runs or any(a is None or b is None for a, b in runs.values()):
+    common = [(a, b) for a, b in runs.values() if a is not None and b is not None]
+    if not common:
         return None
     only_x = only_y = n = 0
-    for a, b in runs.values():
+    for a, b in common:
         if set(a) != set(b):
             return None
         for key, won in a.items():
@@ -196,8 +198,8 @@ def claim_rows(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...]
     interval and the verdict: it holds (the interval lies above 0), it is reversed (below 0), or
     the rows cannot be separated. Over seeds (Welch) where both rows have 2 or more, otherwise
     over the episodes pooled across seeds (evaluation noise only: says so in the `interval` column):
-    paired episode by episode where both rows ran the same seeds on the same episodes, as every
-    row of a sweep does, else as independent samples. Wherever the episodes pair, the `paired`
+    paired episode by episode over the seeds both rows ran, whose episodes are the same in every
+    row of a sweep, else as independent samples. Wherever the episodes pair, the `paired`
     column gives that interval and verdict too, and `won / lost` the episodes only x, only y
     completed: with several seeds it is narrower than the seeds' interval, since it holds the
     evaluation's noise and only part of the seeds'."""
