@@ -258,7 +258,7 @@ def markdown(preset: Preset, summary_rows: list[dict], splits: tuple[str, ...], 
     if preset.claims:
         lines += ["## The paper's claims, checked (Task SR difference in points, 95 % interval)", "",
                   "Interval over `seeds`: Welch's t over the rows' seeds. Over `paired episodes`: "
-                  "Agresti-Min over the episodes both rows ran (same seeds, same episodes); over "
+                  "Agresti-Min over the episodes both rows ran (the seeds both have, the same episodes); over "
                   "`episodes`: Agresti-Caffo over each row's episodes. The episode intervals hold the "
                   "evaluation's noise only, not the training seed's. `paired`: the paired interval and "
                   "its verdict wherever the episodes pair (with several seeds it treats their episodes "
