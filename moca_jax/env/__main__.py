@@ -1,4 +1,4 @@
-"""`python -m moca_jax.env {generate,replay,show,alfred-scenes,alfred-replay}`: the simulator's dataset tools."""
+"""`python -m moca_jax.env {generate,replay,show,naming,alfred-scenes,alfred-replay}`: the simulator's dataset tools."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ import time
 from pathlib import Path
 
 from moca_jax import alfred_spec as spec
-from moca_jax.env.generate import SPLITS, generate_dataset, replay_dataset
+from moca_jax.env.generate import SPLITS, generate_dataset, iter_split_trajs, replay_dataset
+from moca_jax.env.language import naming_table
 from moca_jax.env.show import write_episode
-from moca_jax.util import write_json
+from moca_jax.util import format_table, progress_bar, write_json
 
 _EPILOG = """\
 Frames are not stored on disk: every trajectory is re-rendered deterministically from its
@@ -110,6 +111,23 @@ def _cmd_alfred_replay(args) -> int:
     return 0
 
 
+def _cmd_naming(args) -> int:
+    result = {}
+    for split in args.splits or ["valid_seen", "valid_unseen"]:
+        trajs = [t for _, t in progress_bar(iter_split_trajs(args.root, split), desc=f"naming {split}",
+                                            unit="traj", disable=args.quiet, leave=False)]
+        rows = naming_table(t for t in trajs if "plan" in t)
+        if not rows:
+            raise ValueError(f"{args.root / split}: no trajectory with an expert plan's interactions "
+                             f"(test splits have no plan)")
+        print(f"== {split}: {len(trajs):,} trajectories")
+        print(format_table(rows))
+        result[split] = rows
+    if args.json:
+        write_json(args.json, result)
+    return 0
+
+
 def _cmd_show(args) -> int:
     path = write_episode(args.traj, args.out, frame_size=args.frame_size, annotation=args.ann,
                          fps=args.fps, png_dir=args.png_dir)
@@ -151,6 +169,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(fn=_cmd_replay)
+
+    n = sub.add_parser("naming", help="how often the goal and the step instruction name an interaction's target",
+                       description="For every interaction of the expert plans and every annotation: does the goal "
+                                   "sentence (task_desc) name the class MOCA labels the interaction with, and does "
+                                   "the step's instruction (high_descs[high_idx])? A name is one of the "
+                                   "simulator's annotator names for the class or its plural, as a whole word "
+                                   "(moca_jax.env.language.names_class); on ALFRED's human annotations that is a "
+                                   "lower bound, since people also use other words. Prints the percentages per "
+                                   "interaction action.")
+    n.add_argument("root", type=Path, help="dataset root DIR (<split>/<task>/<trial>/traj_data.json: the "
+                                           "simulator's or ALFRED's json_2.1.0)")
+    n.add_argument("--split", action="append", dest="splits", metavar="SPLIT",
+                   help="split to count (repeatable; default valid_seen and valid_unseen)")
+    n.add_argument("--json", type=Path, default=None, help="also write the tables to this JSON file")
+    n.add_argument("--quiet", action="store_true", help="no progress bar")
+    n.set_defaults(fn=_cmd_naming)
 
     a = sub.add_parser("alfred-scenes", help="rebuild ALFRED's floor plans from its trajectory files",
                        description="Rebuild every ALFRED floor plan as a simulator Scene: navigable cells from "

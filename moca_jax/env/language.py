@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from moca_jax.alfred_spec import class_label_from_object_id
 from moca_jax.env.tasks import Task
 
 # ----------------------------------------------------------------------------------------------
@@ -464,10 +465,61 @@ def annotate(task: Task, steps: list[StepInfo], *, n: int = 3, seed: int = 0) ->
     return anns
 
 
+# ----------------------------------------------------------------------------------------------
+# how much the language says: is an interaction's target named by the goal, by its step?
+
+
+def names_class(text: str, cls: str) -> bool:
+    """Whether `text` names `cls` by one of the names annotators use for it, or their plural
+    (whole words, any case): 'Chill the apple in the fridge' names Fridge and Apple."""
+    low = text.lower()
+    return any(re.search(rf"\b{re.escape(n)}\b", low) for name in names_for(cls) for n in (name, plural(name)))
+
+
+def interaction_naming(traj: dict) -> list[tuple[str, str, bool, bool]]:
+    """One (action, target class, the goal names it, the step's instruction names it) per
+    interaction of the expert plan and annotation of `traj` (ALFRED's traj_data.json).
+
+    The target is the class MOCA labels the interaction with (the receptacle for PutObject).
+    A step beyond an annotation's high_descs (ALFRED's merged sentences) counts as unnamed.
+    """
+    out = []
+    anns = traj["turk_annotations"]["anns"]
+    for a in traj["plan"]["low_actions"]:
+        api = a["api_action"]
+        if "objectId" not in api:
+            continue
+        action = api["action"]
+        cls = class_label_from_object_id(api["receptacleObjectId"] if action == "PutObject" else api["objectId"])
+        for ann in anns:
+            descs = ann["high_descs"]
+            step = descs[a["high_idx"]] if a["high_idx"] < len(descs) else ""
+            out.append((action, cls, names_class(ann["task_desc"], cls), names_class(step, cls)))
+    return out
+
+
+def naming_table(trajs) -> list[dict]:
+    """Per interaction action and in total: the (interaction, annotation) pairs, and the percent
+    whose target the goal names, the step's instruction names, and neither names."""
+    counts: dict[str, list[int]] = {}
+    for traj in trajs:
+        for action, _, goal, step in interaction_naming(traj):
+            for key in (action, "all"):
+                c = counts.setdefault(key, [0, 0, 0, 0])
+                c[0] += 1
+                c[1] += goal
+                c[2] += step
+                c[3] += not (goal or step)
+    keys = sorted(k for k in counts if k != "all") + (["all"] if counts else [])
+    return [{"action": k, "pairs": counts[k][0], "goal names %": 100.0 * counts[k][1] / counts[k][0],
+             "step names %": 100.0 * counts[k][2] / counts[k][0],
+             "neither %": 100.0 * counts[k][3] / counts[k][0]} for k in keys]
+
+
 def tokenize(text: str) -> list[str]:
     """Lowercase word/punctuation tokens (close to revtok's split for these sentences), for stats."""
     return re.findall(r"[a-z0-9]+|[^\sa-z0-9]", text.lower())
 
 
 __all__ = ["NAMES", "StepInfo", "annotate", "describe_path", "path_segments",
-           "names_for", "camel_words", "tokenize"]
+           "names_for", "camel_words", "names_class", "interaction_naming", "naming_table", "tokenize"]

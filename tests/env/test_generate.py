@@ -109,3 +109,20 @@ def test_show_writes_a_readable_gif_with_every_frame(serial, tmp_path):
     assert len(list((tmp_path / "png").glob("*.png"))) == len(frames)
     with pytest.raises(FileNotFoundError):
         write_episode(tmp_path / "nothing", tmp_path / "x.gif")
+
+
+def test_cli_naming_counts_every_interaction_and_annotation(serial, capsys, tmp_path):
+    assert main(["naming", str(serial), "--split", "valid_unseen", "--quiet", "--json", str(tmp_path / "n.json")]) == 0
+    out = capsys.readouterr().out
+    assert "== valid_unseen: 3 trajectories" in out and "step names %" in out
+    rows = json.loads((tmp_path / "n.json").read_text())["valid_unseen"]
+    trajs = [t for _, t in iter_split_trajs(serial, "valid_unseen")]
+    want = sum(len(t["turk_annotations"]["anns"]) * sum("objectId" in a["api_action"] for a in t["plan"]["low_actions"])
+               for t in trajs)
+    assert rows[-1]["action"] == "all" and rows[-1]["pairs"] == want
+    assert sum(r["pairs"] for r in rows[:-1]) == want
+    # The simulator's step instructions name the target of every pickup.
+    pickup = next(r for r in rows if r["action"] == "PickupObject")
+    assert pickup["step names %"] == 100.0
+    assert main(["naming", str(serial), "--split", "tests_seen", "--quiet"]) == 2
+    assert "tests_seen" in capsys.readouterr().err

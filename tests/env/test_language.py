@@ -101,3 +101,56 @@ def test_a_landmark_tells_the_instance_apart():
     named = [t for t in texts if "to the left of the coffee" in t]
     assert len(named) >= len(texts) // 2, texts
     assert not any("right" in t for t in texts)
+
+
+def test_names_class_takes_whole_names_and_plurals():
+    assert language.names_class("Chill the apple in the refrigerator.", "Fridge")
+    assert language.names_class("Put two apples on the table.", "Apple")
+    assert language.names_class("Put a slice of apple in the bowl.", "AppleSliced")
+    assert not language.names_class("Put a pineapple on the table.", "Apple")  # a word inside another
+    assert not language.names_class("Put a warm apple on the table.", "Microwave")
+
+
+def _ann(goal: str, *steps: str) -> dict:
+    return {"task_desc": goal, "high_descs": list(steps)}
+
+
+def _low(action: str, high_idx: int, object_id: str, recep: str = "") -> dict:
+    api = {"action": action, "objectId": object_id}
+    if recep:
+        api["receptacleObjectId"] = recep
+    return {"api_action": api, "discrete_action": {"action": action, "args": {}}, "high_idx": high_idx}
+
+
+def test_interaction_naming_and_its_table_count_by_hand():
+    """A heating: the goal names the apple and the table, not the microwave; the second annotator's
+    step for the put is one sentence short (ALFRED's merge case), so it names nothing."""
+    micro = "Microwave|+00.50|+00.92|+00.25"
+    apple = "Apple|+01.20|+00.92|+00.30"
+    traj = {"plan": {"low_actions": [
+        {"api_action": {"action": "MoveAhead"}, "discrete_action": {"action": "MoveAhead_25"}, "high_idx": 0},
+        _low("PickupObject", 0, apple),
+        _low("OpenObject", 1, micro),
+        _low("PutObject", 1, apple, recep=micro),
+        _low("PutObject", 2, apple, recep="DiningTable|+02.00|+00.00|+02.50"),
+    ]}, "turk_annotations": {"anns": [
+        _ann("Put a heated apple on the table.", "Pick up the apple.", "Heat the apple in the microwave.",
+             "Put the apple on the dining table."),
+        _ann("Place a warm apple on the dining table.", "Take the apple.", "Warm it up."),
+    ]}}
+    got = language.interaction_naming(traj)
+    assert got == [
+        ("PickupObject", "Apple", True, True), ("PickupObject", "Apple", True, True),
+        ("OpenObject", "Microwave", False, True), ("OpenObject", "Microwave", False, False),
+        ("PutObject", "Microwave", False, True), ("PutObject", "Microwave", False, False),
+        ("PutObject", "DiningTable", True, True), ("PutObject", "DiningTable", True, False),
+    ]
+    rows = {r["action"]: r for r in language.naming_table([traj, traj])}
+    assert list(rows) == ["OpenObject", "PickupObject", "PutObject", "all"]
+    assert rows["PutObject"]["pairs"] == 8
+    assert rows["PutObject"]["goal names %"] == 50.0
+    assert rows["PutObject"]["step names %"] == 50.0
+    assert rows["PutObject"]["neither %"] == 25.0
+    assert rows["all"]["pairs"] == 16
+    assert rows["all"]["goal names %"] == 50.0 and rows["all"]["step names %"] == 62.5
+    assert language.naming_table([]) == []
