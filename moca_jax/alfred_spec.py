@@ -116,6 +116,13 @@ def class_label_from_object_id(object_id: str) -> str:
     return parts[0]
 
 
+def interaction_object_id(low_action: dict) -> str:
+    """The objectId MOCA labels an interaction (a plan.low_actions entry) with: the receptacle
+    for PutObject, else the object."""
+    api = low_action["api_action"]
+    return api.get("receptacleObjectId", api["objectId"]) if api["action"] == "PutObject" else api["objectId"]
+
+
 TASK_TYPES: tuple[str, ...] = (
     "pick_and_place_simple",
     "pick_two_obj_and_place",

@@ -39,6 +39,7 @@ from moca_jax.alfred_spec import (
     GOAL,
     class_label_from_object_id,
     has_interaction,
+    interaction_object_id,
 )
 from moca_jax.data.schema import (
     DataError,
@@ -71,14 +72,6 @@ class PPOptions:
 
 def pp_path(traj_dir: str | os.PathLike, repeat_idx: int) -> Path:
     return Path(traj_dir) / "pp" / f"ann_{repeat_idx}.json"
-
-
-def interaction_object_id(low_action: dict) -> str:
-    """The objectId MOCA labels an interaction with: the receptacle for PutObject, else the object."""
-    api = low_action["api_action"]
-    if low_action["discrete_action"]["action"] == "PutObject":
-        return api["receptacleObjectId"]
-    return api["objectId"]
 
 
 def annotation_tokens(ann: dict) -> tuple[list[str], list[list[str]]]:
@@ -360,5 +353,5 @@ def options_from_config(data_cfg) -> PPOptions:
 __all__ = [
     "PPOptions", "PP_VERSION", "numericalize", "preprocess_trajectory", "preprocess_root", "load_pp",
     "pp_path", "build_vocab", "ensure_vocab", "vocab_splits_for", "SplitIndex", "Preprocessed",
-    "interaction_object_id", "annotation_tokens", "options_from_config",
+    "annotation_tokens", "options_from_config",
 ]

@@ -7,8 +7,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from moca_jax.alfred_spec import class_label_from_object_id, has_interaction
-from moca_jax.data.preprocess import interaction_object_id
+from moca_jax.alfred_spec import class_label_from_object_id, has_interaction, interaction_object_id
 from moca_jax.data.schema import iter_split, load_splits, resolve_splits_file
 from moca_jax.util import progress_bar
 

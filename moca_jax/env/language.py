@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from moca_jax.alfred_spec import class_label_from_object_id
+from moca_jax.alfred_spec import class_label_from_object_id, interaction_object_id
 from moca_jax.env.tasks import Task
 
 # ----------------------------------------------------------------------------------------------
@@ -490,7 +490,7 @@ def interaction_naming(traj: dict) -> list[tuple[str, str, bool, bool]]:
         if "objectId" not in api:
             continue
         action = api["action"]
-        cls = class_label_from_object_id(api["receptacleObjectId"] if action == "PutObject" else api["objectId"])
+        cls = class_label_from_object_id(interaction_object_id(a))
         for ann in anns:
             descs = ann["high_descs"]
             step = descs[a["high_idx"]] if a["high_idx"] < len(descs) else ""

@@ -87,12 +87,6 @@ def interact_low_action(action: str, object_id: str, mask: np.ndarray, high_idx:
             "high_idx": high_idx}
 
 
-def interaction_object_id(low_action: dict) -> str:
-    """The objectId MOCA's class label is computed from (receptacleObjectId for Put)."""
-    api = low_action["api_action"]
-    return api.get("receptacleObjectId", api["objectId"]) if api["action"] == "PutObject" else api["objectId"]
-
-
 def high_pddl_entry(high_idx: int, action: str, args: list[str], planner_action: dict) -> dict:
     return {"discrete_action": {"action": action, "args": list(args)}, "high_idx": high_idx,
             "planner_action": planner_action}
@@ -244,6 +238,6 @@ def check_traj(traj: dict, where: str = "traj_data") -> None:
 
 
 __all__ = ["TrajectoryError", "rle_encode", "rle_decode", "mask_args", "nav_low_action",
-           "interact_low_action", "interaction_object_id", "high_pddl_entry", "end_entry",
+           "interact_low_action", "high_pddl_entry", "end_entry",
            "location_string", "task_dir_name", "trial_id", "build_traj", "check_traj",
            "GENERATOR_VERSION", "SIMULATOR_VERSION"]

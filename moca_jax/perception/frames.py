@@ -20,7 +20,7 @@ from typing import Callable, Iterator
 import cv2
 import numpy as np
 
-from moca_jax.alfred_spec import class_id, class_label_from_object_id, has_interaction
+from moca_jax.alfred_spec import class_id, class_label_from_object_id, has_interaction, interaction_object_id
 from moca_jax.data import schema
 from moca_jax.data.features import FeatureError, feat_conv_rows
 
@@ -179,8 +179,6 @@ def interaction_frames(root: str | os.PathLike, split: str, *, max_frames: int, 
                        frame_source: Callable[[dict, int], list] | None = None) -> list[Interaction]:
     """The frames in which the split's experts interact (Pickup, Put, Open, Toggle, Slice, ...),
     with the target object's instance: what a mask generator must get right for the agent."""
-    from moca_jax.env.trajectory import interaction_object_id  # the simulator: imported where used, as in replay
-
     source = frame_source or replay
     refs = list(schema.iter_split(root, schema.resolve_splits_file(root, splits_file or None), split))
     seen, out = set(), []

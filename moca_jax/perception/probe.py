@@ -44,7 +44,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from moca_jax.alfred_spec import CLASSES, LOW_ACTIONS, STOP, class_id, class_label_from_object_id, has_interaction
+from moca_jax.alfred_spec import (CLASSES, LOW_ACTIONS, STOP, class_id, class_label_from_object_id, has_interaction,
+                                  interaction_object_id)
 from moca_jax.data import schema
 from moca_jax.data.features import FeatureError, FeatureStore
 from moca_jax.perception.frames import class_map, replay, trajectory_rng
@@ -112,8 +113,6 @@ def frame_actions(traj: dict) -> np.ndarray:
 def next_interaction_classes(traj: dict) -> np.ndarray:
     """(T+1,) int32: per frame t, the MOCA class of the object of the first interaction at or
     after low action t (its objectId; the receptacle for PutObject); -1 after the last one."""
-    from moca_jax.env.trajectory import interaction_object_id
-
     lows = traj["plan"]["low_actions"]
     out = np.full(len(lows) + 1, -1, np.int32)
     nxt = -1

@@ -16,7 +16,8 @@ from moca_jax.env import objects as cat
 from moca_jax.env import scene as scenelib
 from moca_jax.env.objects import CATALOGUE
 from moca_jax.env.generate import generate_dataset, iter_split_trajs, replay_dataset
-from moca_jax.env.trajectory import check_traj, interaction_object_id, rle_decode, rle_encode
+from moca_jax.alfred_spec import interaction_object_id
+from moca_jax.env.trajectory import check_traj, rle_decode, rle_encode
 
 COUNTS = {"train": 70, "valid_seen": 20, "valid_unseen": 20}  # 110 tasks
 
