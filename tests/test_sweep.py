@@ -473,6 +473,17 @@ def test_collect_computes_nothing(tmp_path, fakes):
     rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--rows", "full", "--seeds", "2", "--collect")
     runs = (out / "table.md").read_text().split("## Runs")[1]
     assert rc == 0 and runs.count("| 4 / 4 ") == 1 and runs.count("| - / - ") == 1
+    # a training still running (its log has validated an epoch, it has no TRAIN_DONE) gives no
+    # offline figures: they come from finished trainings only, as the Task columns do
+    finished = next(cache.glob("*/" + sweep.TRAIN_DONE)).parent
+    running = Path(json.loads((out / "sweep.json").read_text())["rows"][0]["runs"][1]["run_dir"])
+    assert running != finished and not (running / sweep.TRAIN_DONE).exists()
+    running.mkdir(parents=True, exist_ok=True)
+    log = (finished / "metrics.jsonl").read_text()
+    (running / "metrics.jsonl").write_text(log.replace('"action_acc": 0.5', '"action_acc": 0.1'))
+    rc, _, _ = _run(tmp_path, "--preset", "ia_oe", "--rows", "full", "--seeds", "2", "--collect")
+    full = json.loads((out / "sweep.json").read_text())["rows"][0]["summary"]["valid_seen"]
+    assert rc == 0 and full["offline_action_acc"]["values"] == [50.0]
 
 
 def test_one_seed_claims_pair_the_episodes_and_collect_writes_missing_outcomes(tmp_path, fakes):

@@ -45,13 +45,13 @@ def summarise(preset: Preset, units: list[Unit], splits: tuple[str, ...],
             episodes = (_read_json(eval_dir / EVAL_EPISODES) or {}).get("splits") if eval_dir else None
             run = {"seed": u.seed, "train_key": u.train_key, "eval_key": u.eval_key,
                    "run_dir": str(u.run_dir), "train_s": train_info.get("train_s"),
-                   "eval_s": eval_info.get("eval_s"), "results": results, "episodes": episodes}
+                   "eval_s": eval_info.get("eval_s"), "results": results, "episodes": episodes,
+                   # a training still running has validated some epochs only: its figures wait for the end
+                   "offline": best_valid_record(u.run_file("metrics.jsonl")) if train_info else None}
             err = errors.get((u.train_key, u.eval_key))
             if err:
                 run["error"] = err
             runs.append(run)
-        for run, u in zip(runs, by_row[row.key]):
-            run["offline"] = best_valid_record(u.run_file("metrics.jsonl"))
         summary: dict[str, dict] = {}
         done = [r for r in runs if r["results"] is not None]
         for split in splits:
