@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from moca_jax.alfred_spec import class_label_from_object_id, interaction_object_id
+from moca_jax.alfred_spec import class_label_from_object_id, has_interaction, interaction_object_id
 from moca_jax.env.tasks import Task
 
 # ----------------------------------------------------------------------------------------------
@@ -486,10 +486,9 @@ def interaction_naming(traj: dict) -> list[tuple[str, str, bool, bool]]:
     out = []
     anns = traj["turk_annotations"]["anns"]
     for a in traj["plan"]["low_actions"]:
-        api = a["api_action"]
-        if "objectId" not in api:
+        if not has_interaction(a["discrete_action"]["action"]):
             continue
-        action = api["action"]
+        action = a["api_action"]["action"]
         cls = class_label_from_object_id(interaction_object_id(a))
         for ann in anns:
             descs = ann["high_descs"]
