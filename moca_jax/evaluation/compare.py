@@ -1,9 +1,13 @@
 """Two evaluations of the same episodes, compared episode by episode.
 
     python -m moca_jax.evaluation.compare runs/cpu/eval runs/cpu/eval_visible
+    python -m moca_jax.evaluation.compare a/valid100 b/valid100 a/sim2 b/sim2   # two sets, pooled
 
 Each side is an output folder of `evaluate.py` (its `<split>.jsonl` logs, and `<split>.subgoals.jsonl`
-for subgoal evaluations). The episodes both sides ran are paired by (task, repeat_idx[, subgoal_idx]),
+for subgoal evaluations), or several: folders given in pairs (A B A2 B2 ...) are the two sides'
+evaluations of more episodes, for example of another generated validation set (`evaluate.py
+--data`), and each side's folders are pooled, an episode held by two of them counting once. The
+episodes both sides ran are paired by (task, repeat_idx[, subgoal_idx]),
 and the difference of their success rates gets the paired Agresti-Min interval
 (`sweep.stats.paired_proportion_difference_interval`): it counts only the episodes one side
 completed and the other did not, so it is much narrower than comparing two independent rates. It
@@ -119,7 +123,29 @@ def _load(eval_dir: Path, name: str) -> dict[tuple, dict]:
     return records
 
 
-def _settings_differences(a_dir: Path, b_dir: Path) -> dict[str, tuple]:
+def _load_side(dirs: Sequence[Path], name: str) -> dict[tuple, dict]:
+    """One side's episodes of log `name` over its folders; an episode in several counts once,
+    and must have ended alike in each (else the folders are evaluations of different models)."""
+    records: dict[tuple, dict] = {}
+    source: dict[tuple, Path] = {}
+    for d in dirs:
+        for key, record in _load(d, name).items():
+            if key not in records:
+                records[key], source[key] = record, d
+            elif _outcome(records[key]) != _outcome(record):
+                raise CompareError(f"{source[key]} and {d} both hold episode {key} of {name}, ended "
+                                   "differently: a side's folders must be one model's evaluations of "
+                                   "more episodes, not several models or settings")
+    return records
+
+
+def _outcome(record: dict) -> tuple:
+    return bool(record.get("success")), record.get("steps"), record.get("end_reason")
+
+
+def _settings_differences(a_dirs: Sequence[Path], b_dirs: Sequence[Path]) -> dict[str, tuple]:
+    """eval_meta.json keys whose values differ between the sides: key -> (A's, B's), each the
+    value, or the list of values where a side's folders disagree."""
     def flat(eval_dir: Path) -> dict:
         path = eval_dir / META_FILE
         if not path.exists():
@@ -132,33 +158,55 @@ def _settings_differences(a_dir: Path, b_dir: Path) -> dict[str, tuple]:
         out.update({f"eval.{k}": v for k, v in (meta.get("eval") or {}).items()})
         return out
 
-    fa, fb = flat(a_dir), flat(b_dir)
+    def side(dirs: Sequence[Path]) -> dict[str, object]:
+        metas = [flat(d) for d in dirs]
+        out = {}
+        for k in {k for m in metas for k in m}:
+            values = []
+            for m in metas:
+                if m.get(k) not in values:
+                    values.append(m.get(k))
+            out[k] = values[0] if len(values) == 1 else values
+        return out
+
+    fa, fb = side(a_dirs), side(b_dirs)
     return {k: (fa.get(k), fb.get(k)) for k in sorted(set(fa) | set(fb)) if fa.get(k) != fb.get(k)}
 
 
-def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, splits: Sequence[str] = (),
-            confidence: float = 0.95) -> Comparison:
-    """Pair the episodes of the logs both folders hold (or those of `splits`, each a split name
-    such as `valid_seen` or a subgoal log such as `valid_seen.subgoals`)."""
-    a, b = Path(a_dir), Path(b_dir)
-    for d in (a, b):
+def _folders(dirs: str | os.PathLike | Sequence[str | os.PathLike]) -> list[Path]:
+    out = [Path(dirs)] if isinstance(dirs, (str, os.PathLike)) else [Path(d) for d in dirs]
+    if not out:
+        raise CompareError("each side needs at least one evaluation folder")
+    for d in out:
         if not d.is_dir():
             raise CompareError(f"{d}: no such evaluation folder (evaluate.py's --out, by default <run>/eval)")
+    return out
+
+
+def compare(a_dir: str | os.PathLike | Sequence[str | os.PathLike],
+            b_dir: str | os.PathLike | Sequence[str | os.PathLike], splits: Sequence[str] = (),
+            confidence: float = 0.95) -> Comparison:
+    """Pair the episodes of the logs every folder holds (or those of `splits`, each a split name
+    such as `valid_seen` or a subgoal log such as `valid_seen.subgoals`). Each side is one folder
+    or several, whose episodes are pooled."""
+    a_dirs, b_dirs = _folders(a_dir), _folders(b_dir)
+    a_name, b_name = ", ".join(map(str, a_dirs)), ", ".join(map(str, b_dirs))
     if not 0.0 < confidence < 1.0:
         raise CompareError(f"confidence must be between 0 and 1, got {confidence}")
     if splits:
         names = list(dict.fromkeys(splits))
     else:
-        names = [n for n in log_names(a) if n in set(log_names(b))]
+        held = [set(log_names(d)) for d in a_dirs + b_dirs]
+        names = [n for n in log_names(a_dirs[0]) if all(n in h for h in held)]
         if not names:
-            raise CompareError(f"{a} ({', '.join(log_names(a)) or 'no logs'}) and {b} "
-                               f"({', '.join(log_names(b)) or 'no logs'}) hold no split in common")
+            raise CompareError(f"{a_name} ({', '.join(log_names(a_dirs[0])) or 'no logs'}) and {b_name} "
+                               f"({', '.join(log_names(b_dirs[0])) or 'no logs'}) hold no split in common")
     logs, by_type = [], {}
     for name in names:
-        ra, rb = _load(a, name), _load(b, name)
+        ra, rb = _load_side(a_dirs, name), _load_side(b_dirs, name)
         common = sorted(set(ra) & set(rb))
         if not common:
-            raise CompareError(f"{a / name}.jsonl and {b / name}.jsonl share no episode: they are "
+            raise CompareError(f"{name}.jsonl of {a_name} and of {b_name} share no episode: they are "
                                "evaluations of different data or splits")
         pairs = [(ra[key], rb[key]) for key in common]
         logs.append(Paired(name, pairs, only_in_a=len(set(ra) - set(rb)), only_in_b=len(set(rb) - set(ra))))
@@ -173,7 +221,7 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, splits: Sequence
     if len(task_logs) > 1:
         pooled = Paired("all splits", [pair for p in task_logs for pair in p.pairs],
                         sum(p.only_in_a for p in task_logs), sum(p.only_in_b for p in task_logs))
-    return Comparison(str(a), str(b), confidence, logs, pooled, by_type, _settings_differences(a, b))
+    return Comparison(a_name, b_name, confidence, logs, pooled, by_type, _settings_differences(a_dirs, b_dirs))
 
 
 def _pct(x: float | None) -> str:
@@ -241,9 +289,11 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="""examples:
   python -m moca_jax.evaluation.compare runs/cpu/eval runs/cpu/eval_visible --label argmax --label visible
-  python -m moca_jax.evaluation.compare runs/a/eval runs/b/eval --split valid_unseen --json cmp.json""")
-    p.add_argument("a", metavar="A", help="the first evaluation folder (the baseline)")
-    p.add_argument("b", metavar="B", help="the second evaluation folder; differences are B - A")
+  python -m moca_jax.evaluation.compare runs/a/eval runs/b/eval --split valid_unseen --json cmp.json
+  python -m moca_jax.evaluation.compare runs/a/eval runs/b/eval runs/a/eval_sim2 runs/b/eval_sim2""")
+    p.add_argument("folders", nargs="+", metavar="A B",
+                   help="the baseline's evaluation folder A and the other's B (differences are B - A); "
+                        "more pairs (A2 B2 ...) add more episodes to each side")
     p.add_argument("--split", action="append", default=[], metavar="NAME",
                    help="a log to compare, e.g. valid_seen or valid_seen.subgoals (repeatable; default: "
                         "every log both folders hold)")
@@ -259,8 +309,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.label and len(args.label) != 2:
         parser.error(f"--label is given once per side (twice), got {len(args.label)}")
+    if len(args.folders) % 2:
+        parser.error(f"evaluation folders come in pairs (A B [A2 B2 ...]), got {len(args.folders)}")
     try:
-        c = compare(args.a, args.b, args.split, args.confidence)
+        c = compare(args.folders[0::2], args.folders[1::2], args.split, args.confidence)
     except CompareError as e:
         print(f"moca_jax.evaluation.compare: error: {e}", file=sys.stderr)
         return 2

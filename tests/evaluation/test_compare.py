@@ -106,3 +106,31 @@ def test_bad_input_is_one_clear_error(tmp_path, capsys):
         compare(a, b, ["valid_seen"])
     assert main([str(a), str(tmp_path / "missing")]) == 2
     assert "no such evaluation folder" in capsys.readouterr().err
+
+
+def test_folder_pairs_pool_their_episodes(tmp_path, capsys):
+    """Two validation sets evaluated by both sides: the pairs' episodes pool per split, an episode
+    two folders of one side hold counts once, and settings that differ within a side are listed."""
+    a1, b1, a2, b2 = (tmp_path / n for n in ("a1", "b1", "a2", "b2"))
+    _write(a1, "valid_seen", [_record("t0", 0, False), _record("t1", 0, True)],
+           meta={"run_dir": "runs/a", "eval": {"oe": "code"}})
+    _write(b1, "valid_seen", [_record("t0", 0, True), _record("t1", 0, True)],
+           meta={"run_dir": "runs/b", "eval": {"oe": "code"}})
+    # the second set repeats t1 (a larger set holding the first): it counts once per side
+    _write(a2, "valid_seen", [_record("t1", 0, True), _record("s0", 0, False), _record("s1", 0, False)],
+           meta={"run_dir": "runs/a", "eval": {"oe": "paper"}})
+    _write(b2, "valid_seen", [_record("t1", 0, True), _record("s0", 0, True), _record("s1", 0, False)],
+           meta={"run_dir": "runs/b", "eval": {"oe": "paper"}})
+    c = compare([a1, a2], [b1, b2])
+    (seen,) = c.logs
+    assert (seen.episodes, seen.a.successes, seen.b.successes, seen.gained, seen.lost) == (4, 1, 3, 2, 0)
+    assert c.settings == {"run_dir": ("runs/a", "runs/b")}  # eval.oe differs within each side alike
+    assert main([str(a1), str(b1), str(a2), str(b2)]) == 0
+    assert "+50.00 ±" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main([str(a1), str(b1), str(a2)])
+    assert "come in pairs" in capsys.readouterr().err
+    # one side's folders holding the same episode with another ending: two models, not more episodes
+    _write(tmp_path / "other", "valid_seen", [_record("t0", 0, True)])
+    with pytest.raises(CompareError, match="ended differently"):
+        compare([a1, tmp_path / "other"], [b1, b2])
