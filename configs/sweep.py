@@ -3,7 +3,8 @@
 Sized for the paper's Table 3 (8 rows x 3 seeds) in about 8.5 hours of a 2-core CPU (rows
 (a)-(f) of one seed: 103 minutes, measured on a shared machine; rows (g), (h) about 32 minutes
 each; docs/results.md):
-2,000 training trajectories (cpu.py has 4,000 now), 120 episodes per validation split, cpu.py's model,
+2,000 training trajectories (cpu.py has 4,000 now), 120 episodes per validation split, cpu.py's model
+with MOCA's dropout (cpu.py trains without),
 privileged semantic perception, oracle instance masks and batches of similar lengths, with
 3 epochs (4,500 steps of batch 8 with DA; 2,250 without) at lr 1e-3 and the x0.1 step after
 2. Table 4 and the input ablations share its "full" training with Table 3's row (a).
@@ -26,4 +27,7 @@ def get_config() -> Config:
     cfg.train.lr_decay_epochs = 2
     # MOCA's checkpoint choice, as every kept sweep run was trained with (cpu.py selects by accuracy)
     cfg.train.best_by = "loss"
+    # MOCA's dropout, as every kept sweep run was trained with (cpu.py trains without)
+    cfg.model.vis_dropout = 0.3
+    cfg.model.hstate_dropout = 0.3
     return cfg
