@@ -15,8 +15,10 @@ dropout, rows 16-27: 24.83 % seen on average over five trainings); 29 min 27 s e
 Both configs depart from MOCA in named switches (README, "Faithful by default"), cpu.py in
 quick.py's and in its dropout, both chiefly in `perception.mode='semantic'`: privileged per-cell
 class occupancy from the simulator's instance map instead of ResNet-18 features. Evaluation
-uses oracle instance masks, as quick.py does; `--set eval.mask_generator=learned` evaluates
-with the learned segmenter instead (it is trained when missing).
+uses oracle instance masks, as quick.py does: this config sees the simulator's answers.
+`--set eval.mask_generator=learned` evaluates with the learned region segmenter instead (trained
+when missing, once, in the data root: the regions of 20,000 training frames and an MLP, 12 min on
+the 2-core EPYC; docs/results.md, "Learned perception"); `configs/cpu_learned.py` sees only pixels.
 """
 
 from pathlib import Path
@@ -39,4 +41,9 @@ def get_config() -> Config:
     cfg.model.vis_dropout = 0.0
     cfg.model.hstate_dropout = 0.0
     cfg.eval.batch_episodes = 20
+    # The region segmenter (`eval.mask_generator=learned`, perception.mode=predicted): the regions of
+    # 20,000 training frames, an MLP of 2 x 384 trained for 12,000 steps of 1,024 regions.
+    cfg.perception.segmenter_max_frames = 20000
+    cfg.perception.region_hidden = 384
+    cfg.perception.region_steps = 12000
     return cfg

@@ -44,8 +44,10 @@ def get_config() -> Config:
     cfg.perception.pretrain_batch_size = 16
     cfg.perception.pretrain_max_frames = 1500
     cfg.perception.eval_max_frames = 300
-    # Segmenter (moca_jax/perception/segmenter/): 160 px input, U-Net at 80 px, 300 steps of
-    # 16 augmented frames at lr 1e-2 (760 s measured on the shared 2 cores, load 3-5).
+    # Segmenter (moca_jax/perception/segmenter/): the region segmenter learns from 1,500 training
+    # frames (segmenter_max_frames). The U-Net settings below apply with
+    # perception.segmenter_kind=unet: 160 px input, U-Net at 80 px, 300 steps of 16 augmented frames
+    # at lr 1e-2 (760 s measured on the shared 2 cores, load 3-5).
     cfg.perception.segmenter_size = 160
     cfg.perception.segmenter_steps = 300
     cfg.perception.segmenter_batch_size = 16
@@ -58,12 +60,11 @@ def get_config() -> Config:
     cfg.train.lr_decay_epochs = 2
     cfg.train.log_every = 25
     cfg.eval.max_steps = 150
-    # The instance segmenter trained at CPU sizes is far from a Mask R-CNN (unseen-scene mean IoU
-    # 0.025, AP@0.5 0.013; its most confident mask of the target's class selects the expert's
-    # target in 38 % of interaction frames), which would hide every policy difference behind
-    # failed interactions. The quick config therefore localises with the simulator's ground-truth
-    # instances (OCL's class choice and instance association still decide which one);
-    # `--set eval.mask_generator=learned` evaluates with the learned segmenter instead.
+    # The quick config localises with the simulator's ground-truth instances (OCL's class choice
+    # and instance association still decide which one), as its reported figures were measured
+    # (then with the U-Net segmenter, unseen-scene mean IoU 0.025, as the learned alternative);
+    # `--set eval.mask_generator=learned` evaluates with the learned region segmenter instead
+    # (cpu.py's, trained on 20,000 frames: docs/results.md, "Learned perception").
     cfg.eval.mask_generator = "oracle"
     # The oracle's instances all score 1.0: among several of the predicted class take the
     # largest (nearest) one instead of the instance-id order (see moca_jax.agent.ocl).

@@ -30,4 +30,10 @@ def get_config() -> Config:
     # MOCA's dropout, as every kept sweep run was trained with (cpu.py trains without)
     cfg.model.vis_dropout = 0.3
     cfg.model.hstate_dropout = 0.3
+    # The U-Net segmenter, which rows (g) and (h) were evaluated with, on quick.py's 1,500 frames
+    # (cpu.py: the region segmenter on 20,000 frames, of the default shape here)
+    cfg.perception.segmenter_kind = "unet"
+    cfg.perception.segmenter_max_frames = 1500
+    cfg.perception.region_hidden = 256
+    cfg.perception.region_steps = 8000
     return cfg

@@ -28,6 +28,10 @@ def get_config() -> Config:
     cfg.perception.segmenter_width = 8
     cfg.perception.segmenter_steps = 10
     cfg.perception.segmenter_batch_size = 4
+    cfg.perception.segmenter_max_frames = 40
+    cfg.perception.region_hidden = 32
+    cfg.perception.region_steps = 60
+    cfg.perception.region_batch = 256
     cfg.train.lr = 1e-3
     cfg.train.epochs = 2
     cfg.train.batch_size = 2

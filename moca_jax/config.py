@@ -187,7 +187,9 @@ class TrainConfig:
 class PerceptionConfig:
     # Where the policy's visual features come from: 'resnet', the frozen ResNet-18 (MOCA);
     # 'semantic', privileged per-cell class occupancy from the simulator's instance map plus
-    # the cells' mean colour (moca_jax.perception.semantic; a named departure for CPU runs).
+    # the cells' mean colour (moca_jax.perception.semantic; a named departure for CPU runs);
+    # 'predicted', the same grid and channels with the occupancy predicted from the RGB frame by
+    # the learned segmenter (moca_jax.perception.predicted): the policy then sees only pixels.
     mode: str = "resnet"
     # The semantic features' grid (cells per side) and scale (feature norms near ResNet's).
     semantic_grid: int = 7
@@ -223,6 +225,28 @@ class PerceptionConfig:
     # --- instance segmenter (the mask generator for OCL; MOCA: a 119-class Mask R-CNN) ---
     # Segmenter weights (.npz); empty = the simulator-trained default (made if missing).
     segmenter_weights: str = ""
+    # Which segmenter learns from the frames: 'regions', image regions cut along colour edges,
+    # classified by an MLP and joined into instances (segmenter/classifier.py); 'unet', the
+    # per-pixel U-Net below (segmenter/model.py), kept for the runs made with it.
+    segmenter_kind: str = "regions"
+    # Region segmenter: the colour-edge threshold of its proposals (0-255 levels after
+    # smoothing), its MLP (hidden width, hidden layers), trained for region_steps steps of
+    # region_batch regions at peak lr region_lr (AdamW, warm-up, cosine decay), regions weighted
+    # by (largest class count / their class's count) ** region_balance; an instance is also
+    # reported under every other class whose probability reaches region_secondary (0 = never);
+    # instances smaller than region_min_pixels (at frame size) are dropped. A region_augment
+    # share of the training frames is degraded first (sensor noise or JPEG compression), so the
+    # classifier does not learn the renderer's exact flat colours.
+    region_threshold: float = 6.0
+    region_hidden: int = 256
+    region_layers: int = 2
+    region_steps: int = 8000
+    region_batch: int = 1024
+    region_lr: float = 2e-3
+    region_balance: float = 0.5
+    region_secondary: float = 0.1
+    region_min_pixels: int = 4
+    region_augment: float = 0.5
     # Input and output resolution of the per-pixel class + boundary U-Net (a multiple of
     # 2 ** (levels - 1)), its base width and number of resolution levels.
     segmenter_size: int = 128
@@ -239,7 +263,7 @@ class PerceptionConfig:
     segmenter_crop: int = 0
     # Peak learning rate (AdamW, 5 % linear warm-up, cosine decay).
     segmenter_lr: float = 2e-3
-    # Training frames drawn from the training split (every `frame_stride`-th frame).
+    # Training frames drawn from the training split (every `frame_stride`-th frame), for either kind.
     segmenter_max_frames: int = 4000
     # Loss weight of object pixels relative to background (walls/floor dominate the frames).
     segmenter_fg_weight: float = 3.0
@@ -456,7 +480,8 @@ _CHOICES = {
     "model.ipm_lang": ("goal", "instr", "goal_instr", "none"),
     "model.apm_lang": ("goal", "instr", "goal_instr", "none"),
     "perception.feature_dtype": ("float16", "float32"),
-    "perception.mode": ("resnet", "semantic"),
+    "perception.mode": ("resnet", "semantic", "predicted"),
+    "perception.segmenter_kind": ("regions", "unet"),
     "eval.mask_generator": ("learned", "oracle", "precomputed"),
     "eval.oe": ("code", "paper", "off"),
     "eval.tie_break": ("first", "area"),
@@ -474,7 +499,12 @@ _CHOICES = {
 # (the sweep's runs) still match. A new key that changes no earlier computation goes here.
 LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode": "resnet",
                               "perception.semantic_grid": 7, "perception.semantic_scale": 20.0,
-                              "perception.semantic_depth": False,
+                              "perception.semantic_depth": False, "perception.segmenter_kind": "unet",
+                              "perception.region_threshold": 6.0, "perception.region_hidden": 256,
+                              "perception.region_layers": 2, "perception.region_steps": 8000,
+                              "perception.region_batch": 1024, "perception.region_lr": 2e-3,
+                              "perception.region_balance": 0.5, "perception.region_secondary": 0.1,
+                              "perception.region_min_pixels": 4, "perception.region_augment": 0.5,
                               "train.tensorboard": False, "train.loss_norm": "batch", "train.best_by": "loss",
                               "eval.mask_shape": "instance", "eval.class_choice": "argmax",
                               "data.max_valid_annotations": 0,
@@ -492,7 +522,8 @@ def validate(cfg: Config) -> None:
     positive = ["model.demb", "model.dhid", "model.attn_dim", "model.n_df", "model.df_kernel",
                 "train.batch_size", "train.epochs", "perception.image_size", "eval.max_steps",
                 "eval.max_fails", "eval.workers", "eval.batch_episodes", "env.frame_size",
-                "perception.semantic_grid"]
+                "perception.semantic_grid", "perception.region_hidden", "perception.region_layers",
+                "perception.region_steps", "perception.region_batch", "perception.region_lr"]
     for key in positive:
         section, leaf = key.split(".")
         value = getattr(getattr(cfg, section), leaf)
@@ -523,6 +554,16 @@ def validate(cfg: Config) -> None:
                               "for train, valid_seen, valid_unseen")
     if not cfg.data.feature_variants or cfg.data.feature_variants[0] != "orig":
         raise ConfigError("config key 'data.feature_variants' must start with 'orig'")
+    if not 0.0 <= cfg.perception.region_augment <= 1.0:
+        raise ConfigError(f"config key 'perception.region_augment' must be in [0, 1], got "
+                          f"{cfg.perception.region_augment!r}")
+    if not 0.0 <= cfg.perception.region_secondary <= 1.0:
+        raise ConfigError(f"config key 'perception.region_secondary' must be in [0, 1], got "
+                          f"{cfg.perception.region_secondary!r}")
+    if cfg.perception.mode == "predicted" and cfg.perception.segmenter_kind != "regions":
+        raise ConfigError("config key 'perception.mode' is 'predicted', which needs the region segmenter's "
+                          f"class probabilities (perception.segmenter_kind='regions'), not "
+                          f"{cfg.perception.segmenter_kind!r}")
     if cfg.perception.semantic_depth and cfg.perception.mode != "semantic":
         raise ConfigError(f"config key 'perception.semantic_depth' is set with perception.mode="
                           f"{cfg.perception.mode!r}; the depth channels are part of the semantic features "

@@ -8,10 +8,20 @@ from moca_jax.config import (LATER_KEYS, Config, ConfigError, apply_overrides, c
 from tests.conftest import CONFIGS
 
 
-@pytest.mark.parametrize("name", ["default", "quick", "paper", "paper_code", "tiny"])
+@pytest.mark.parametrize("name", sorted(p.stem for p in CONFIGS.glob("*.py")))
 def test_every_config_file_loads(name):
     cfg = load_config(CONFIGS / f"{name}.py")
     assert isinstance(cfg, Config) and cfg.name == name
+
+
+def test_what_each_cpu_config_sees():
+    """cpu.py: the simulator's answers (features and masks); cpu_learned.py: pixels only."""
+    cpu, learned = load_config(CONFIGS / "cpu.py"), load_config(CONFIGS / "cpu_learned.py")
+    assert (cpu.perception.mode, cpu.eval.mask_generator) == ("semantic", "oracle")
+    assert (learned.perception.mode, learned.eval.mask_generator) == ("predicted", "learned")
+    assert learned.perception.segmenter_kind == "regions" and learned.data.root != cpu.data.root
+    # the sweeps' base keeps the U-Net its kept runs (g) and (h) were evaluated with
+    assert load_config(CONFIGS / "sweep.py").perception.segmenter_kind == "unet"
 
 
 def test_paper_configs_hold_the_published_settings():
@@ -62,8 +72,10 @@ def test_json_round_trip_and_hash(tmp_path):
 
 def test_keys_added_later_keep_earlier_hashes():
     """A key added after runs were cached leaves the hash as it was at its earlier value, and
-    changes it at any other: runs cached before the key existed are still found."""
-    cfg = Config()
+    changes it at any other: runs cached before the key existed are still found. (The default
+    segmenter changed with its key: the earlier value is the U-Net.)"""
+    cfg = Config().replace("perception.segmenter_kind=unet")
+    assert config_hash(Config()) != config_hash(cfg)
     earlier = to_dict(cfg)
     for key in LATER_KEYS:
         section, name = key.split(".")

@@ -551,3 +551,21 @@ def test_segmenter_settings_key_the_evaluation_not_the_trained_model():
     assert train_hash(enc) != train_hash(base) and eval_hash(enc) == eval_hash(base)
     ev = base.replace("eval.ia=false")
     assert train_hash(ev) == train_hash(base) and eval_hash(ev) != eval_hash(base)
+    region = base.replace("perception.region_hidden=7")
+    assert train_hash(region) == train_hash(base) and eval_hash(region) != eval_hash(base)
+    # perception.mode=predicted: the segmenter makes the features, so it keys the trained model
+    predicted = base.replace("perception.mode=predicted")
+    assert train_hash(predicted.replace("perception.region_hidden=7")) != train_hash(predicted)
+
+
+def test_the_kept_runs_are_found_under_the_sweep_config():
+    """configs/sweep.py pins what its kept runs were made with: every row of Table 3 at the
+    kept seeds is found in results/sweep (a changed default of cpu.py must not hide them)."""
+    from moca_jax.sweep.presets import PRESETS
+    from moca_jax.sweep.planning import plan
+
+    kept = REPO / "results" / "sweep"
+    base = load_config(REPO / "configs" / "sweep.py")
+    units = plan(PRESETS["table3"], base, [123, 124, 125], kept)
+    missing = [u.train_key for u in units if not (kept / u.train_key).is_dir()]
+    assert not missing, missing

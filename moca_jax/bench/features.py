@@ -5,7 +5,12 @@ Weights are random with the real shapes (speed does not depend on their values).
 time `FrozenEncoder.encode` on uint8 300x300 frames, resize and normalisation included; the
 segmenter rows time the network alone and the full `detect` (network + connected components
 + masks at 300x300; give trained weights with --features-segmenter-weights for a realistic
-figure). `load_1m` is the machine's 1-minute load average when the row was measured.
+figure). The region segmenter's rows (`perception.segmenter_kind=regions`) time its stages one
+frame at a time on frames the simulator renders (its cost depends on how many regions a frame
+has, so random pixels would mislead): the proposals, the descriptors, the full `detect` (MLP and
+instances included) and the features of `perception.mode=predicted`; with
+--features-region-weights a trained segmenter, else random MLP weights of its default shape.
+`load_1m` is the machine's 1-minute load average when the row was measured.
 """
 
 from __future__ import annotations
@@ -30,6 +35,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--features-segmenter-weights", default="",
                         help="trained segmenter .npz (the detect row depends on what the net predicts: random "
                              "weights give many tiny components)")
+    parser.add_argument("--features-region-weights", default="",
+                        help="trained region segmenter .npz (default: random MLP weights of the default shape)")
+    parser.add_argument("--features-region-frames", type=int, default=40,
+                        help="simulator frames the region segmenter is timed on (default 40)")
 
 
 def run(args) -> list[dict]:
@@ -74,4 +83,60 @@ def run(args) -> list[dict]:
         rows.append({"model": "segmenter detect (+CC, masks)", "input": f"{FRAME}->{s}", "grid": f"{FRAME}x{FRAME}",
                      "batch": b, "device": device, "frames_per_s": b / t["median_s"],
                      "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"], "load_1m": load})
+    return rows + _region_rows(args, load)
+
+
+def simulator_frames(n: int, size: int = FRAME, seed: int = 0) -> np.ndarray:
+    """(n, size, size, 3) uint8 frames the simulator renders in procedural scenes, the agent
+    turning and walking."""
+    from moca_jax.env import Env, generate_scene
+
+    env = Env(size)
+    rng = np.random.default_rng(seed)
+    frames = []
+    scenes = [s for k in (1, 201, 301, 401) for s in range(k, k + 30)]  # every room kind in turn
+    scenes = scenes[::30] + [s for s in scenes if s not in scenes[::30]]
+    for scene in scenes:
+        if len(frames) >= n:
+            break
+        obs = env.reset_scene(generate_scene(scene, seed))
+        for _ in range(10):
+            frames.append(np.asarray(obs.rgb))
+            action = ("RotateLeft_90", "RotateRight_90", "MoveAhead_25", "LookDown_15")[int(rng.integers(4))]
+            obs, _ = env.step(action)
+    return np.stack(frames[:n])
+
+
+def _region_rows(args, load: float) -> list[dict]:
+    from moca_jax.config import PerceptionConfig
+    from moca_jax.perception.predicted import PredictedEncoder
+    from moca_jax.perception.segmenter import RegionSegmenter
+    from moca_jax.perception.segmenter.classifier import init_mlp
+    from moca_jax.perception.segmenter.regions import N_FEATURES, describe, propose
+
+    weights_file = getattr(args, "features_region_weights", "")
+    if weights_file:
+        seg = RegionSegmenter.from_file(weights_file)
+        source = weights_file
+    else:
+        p = PerceptionConfig()
+        layers = init_mlp([N_FEATURES] + [p.region_hidden] * p.region_layers + [119], 0)
+        seg = RegionSegmenter({"layers": layers, "mean": np.zeros(N_FEATURES, np.float32),
+                               "std": np.ones(N_FEATURES, np.float32)}, threshold=p.region_threshold)
+        source = "random MLP"
+    frames = simulator_frames(getattr(args, "features_region_frames", 40))
+    labels = [propose(f, seg.threshold) for f in frames]
+    enc = PredictedEncoder(seg, 7, 20.0, FRAME)
+    stages = [("proposals", lambda: [propose(f, seg.threshold) for f in frames]),
+              ("descriptors", lambda: [describe(f, lab) for f, lab in zip(frames, labels)]),
+              ("detect (all stages, instances)", lambda: [seg.detect(f[None]) for f in frames]),
+              ("predicted features 7x7x122", lambda: [enc.encode(f[None]) for f in frames])]
+    rows = []
+    for name, fn in stages:
+        t = measure(fn, repeats=max(1, args.repeats // 5), warmup=1)
+        rows.append({"model": f"region segmenter: {name}", "input": f"{FRAME}x{FRAME}",
+                     "grid": f"{np.mean([lab.max() for lab in labels]):.0f} regions/frame ({source})", "batch": 1,
+                     "device": "cpu (NumPy, OpenCV)", "frames_per_s": len(frames) / t["median_s"],
+                     "ms_per_frame": 1e3 * t["median_s"] / len(frames), "first_call_s": t["first_s"],
+                     "load_1m": load})
     return rows

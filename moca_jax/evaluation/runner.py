@@ -255,13 +255,17 @@ def _fingerprint(cfg: Config, agent: str, run_dir: str | None, which: str) -> di
 def _check_run_encoder(run_dir: str) -> None:
     """The run's frame encoder exists (and is the one it trained with): evaluation loads it,
     never trains one, so a missing one is this one error, before any worker starts."""
-    from moca_jax.perception.weights import WeightsMissing, cached_weights, default_encoder_path, run_encoder_config
+    from moca_jax.perception.weights import (WeightsMissing, cached_weights, default_encoder_path,
+                                             default_segmenter_path, run_encoder_config)
 
     run_cfg = read_config_json(Path(run_dir) / "config.json")
     try:
         run_cfg = run_encoder_config(run_cfg, run_dir)
-        if run_cfg.perception.mode != "semantic":
+        if run_cfg.perception.mode == "resnet":
             cached_weights(run_cfg.perception.encoder_weights, "encoder_weights", default_encoder_path(run_cfg), None)
+        elif run_cfg.perception.mode == "predicted":
+            cached_weights(run_cfg.perception.segmenter_weights, "segmenter_weights", default_segmenter_path(run_cfg),
+                           None)
     except WeightsMissing as e:
         raise EvalError(f"run {str(run_dir)!r}: {e}") from None
 
@@ -417,6 +421,9 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
 
     if pending:
         _preflight(spec, pending[0][0])
+        if procs.index == 0 and cfg.eval.mask_generator == "learned" and (agent == "expert_ocl" or
+                                                                          (agent == "model" and cfg.model.ocl)):
+            _ensure_segmenter(cfg, progress)
     if procs.index == 0:
         _start_meta(out_dir, meta, fresh)  # only now: a refusal above leaves nothing behind
     procs.barrier("eval_start", START_TIMEOUT_S)  # every log read (and --fresh's clean-up done) before any write
@@ -468,6 +475,26 @@ def env_kwargs(cfg: Config, data_root) -> dict:
 
         kwargs["grounded_scenes"] = str(scenes_dir(data_root))
     return kwargs
+
+
+def _ensure_segmenter(cfg: Config, progress: bool) -> None:
+    """`eval.mask_generator=learned`: name the segmenter used, and when it is missing train it
+    here, once (in `<data.root>/perception/`, from the config's training frames), saying so and
+    how long it took; the workers then load it."""
+    from moca_jax.perception.pretrain import ensure_segmenter
+    from moca_jax.perception.weights import default_segmenter_path
+
+    path = Path(cfg.perception.segmenter_weights) if cfg.perception.segmenter_weights else default_segmenter_path(cfg)
+    if path.is_file():
+        print(f"learned masks: segmenter {path}", flush=True)
+        return
+    p = cfg.perception
+    print(f"learned masks: no segmenter at {path}; training one (perception.segmenter_kind={p.segmenter_kind}) "
+          f"on up to {p.segmenter_max_frames} frames of {Path(cfg.data.root) / cfg.data.train_split}", flush=True)
+    t0 = time.time()
+    ensure_segmenter(cfg, progress=progress)
+    print(f"learned masks: segmenter trained in {time.time() - t0:.0f} s: {path} (its report: "
+          f"{path.with_suffix('.json')})", flush=True)
 
 
 def _preflight(spec: dict, item: WorkItem) -> None:

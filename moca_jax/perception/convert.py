@@ -100,11 +100,13 @@ def _read_torch(path: Path) -> dict[str, np.ndarray]:
     return {k: v.detach().cpu().numpy() for k, v in obj.items() if hasattr(v, "detach")}
 
 
-def read_weights_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
-    """Raw arrays and metadata of a weights file of either kind."""
+def read_weights_file(path: str | os.PathLike, what: str = "weights file",
+                      missing_hint: str = "") -> tuple[dict[str, np.ndarray], dict]:
+    """Raw arrays and metadata of a weights file of either kind; a missing one is a
+    `WeightsError` naming `what` it is and, with `missing_hint`, how to make it."""
     path = Path(path)
     if not path.is_file():
-        raise WeightsError(f"weights file {str(path)!r} does not exist")
+        raise WeightsError(f"{what} {str(path)!r} does not exist{f' ({missing_hint})' if missing_hint else ''}")
     if path.suffix in (".pt", ".pth"):
         arrays = _read_torch(path)
     else:

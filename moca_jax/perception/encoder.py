@@ -96,10 +96,14 @@ def config_encoder(cfg, *, batch_size: int | None = None, progress: bool = True,
     frozen ResNet-18 (`perception.encoder_weights`, or the simulator-pretrained default, made
     when missing; with `build=False` a missing default is `weights.WeightsMissing`);
     'semantic', the privileged `SemanticEncoder` of the instance map (and the depth, with
-    `perception.semantic_depth`)."""
+    `perception.semantic_depth`); 'predicted', the `PredictedEncoder` of the learned region
+    segmenter (`perception.segmenter_weights`, or the default, trained when missing unless
+    `build=False`)."""
     pcfg = cfg.perception
     if pcfg.mode == "semantic":
         return SemanticEncoder(pcfg.semantic_grid, pcfg.semantic_scale, cfg.env.frame_size, pcfg.semantic_depth)
+    if pcfg.mode == "predicted":
+        return predicted_encoder(cfg, build=build, progress=progress)
     path = pcfg.encoder_weights
     if not path and not build:
         path = cached_weights("", "encoder_weights", default_encoder_path(cfg), None)
@@ -110,6 +114,26 @@ def config_encoder(cfg, *, batch_size: int | None = None, progress: bool = True,
     return load_encoder(pcfg, path=path, batch_size=batch_size)
 
 
+def predicted_encoder(cfg, *, build: bool = True, progress: bool = True):
+    """`perception.mode='predicted'`: the semantic grid predicted by the config's region segmenter."""
+    from moca_jax.perception.predicted import PredictedEncoder
+    from moca_jax.perception.segmenter import RegionSegmenter
+    from moca_jax.perception.weights import default_segmenter_path
+    from moca_jax.util import file_digest
+
+    pcfg = cfg.perception
+    if build:
+        from moca_jax.perception.pretrain import ensure_segmenter
+
+        path = ensure_segmenter(cfg, progress=progress)
+    else:
+        path = cached_weights(pcfg.segmenter_weights, "segmenter_weights", default_segmenter_path(cfg), None)
+    seg = RegionSegmenter.from_file(path, min_pixels=pcfg.region_min_pixels,
+                                    score_threshold=pcfg.segmenter_score_threshold, secondary=pcfg.region_secondary)
+    return PredictedEncoder(seg, pcfg.semantic_grid, pcfg.semantic_scale, cfg.env.frame_size,
+                            weights_digest=file_digest(path))
+
+
 def random_encoder(image_size: int, width: int = 64, seed: int = 0, batch_size: int = 32) -> FrozenEncoder:
     """An encoder with torchvision-style random initial weights (tests, benchmarks)."""
     variables = init_variables(width, seed)
@@ -117,4 +141,4 @@ def random_encoder(image_size: int, width: int = 64, seed: int = 0, batch_size: 
                          meta={"source": f"random:{seed}", "width": width})
 
 
-__all__ = ["FrozenEncoder", "config_encoder", "load_encoder", "random_encoder", "resize_frames"]
+__all__ = ["FrozenEncoder", "config_encoder", "predicted_encoder", "load_encoder", "random_encoder", "resize_frames"]

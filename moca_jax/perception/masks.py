@@ -200,12 +200,13 @@ def write_precomputed(out_dir: str | os.PathLike, frames, generator, name: str =
 
 
 class LearnedMasks:
-    """The trained segmenter as a mask generator."""
+    """The trained segmenter (either kind: `segmenter.open_segmenter`) as a mask generator. It
+    reads only the observation's RGB frame."""
 
     def __init__(self, weights, **segmenter_kw):
-        from moca_jax.perception.segmenter import Segmenter
+        from moca_jax.perception.segmenter import open_segmenter
 
-        self.segmenter = weights if isinstance(weights, Segmenter) else Segmenter.from_file(weights, **segmenter_kw)
+        self.segmenter = weights if hasattr(weights, "detect") else open_segmenter(weights, **segmenter_kw)
 
     def __call__(self, obs) -> list[Detection]:
         rgb = np.asarray(getattr(obs, "rgb", obs), np.uint8)
@@ -219,9 +220,14 @@ def load_learned_masks(cfg) -> LearnedMasks:
     """The config's segmenter (`perception.segmenter_weights`, else the default, made if missing)."""
     from moca_jax.perception.pretrain import ensure_segmenter
 
+    from moca_jax.perception.segmenter import REGIONS_FORMAT, read_weights_file
+
     p = cfg.perception
-    return LearnedMasks(ensure_segmenter(cfg), min_pixels=p.segmenter_min_pixels,
-                        score_threshold=p.segmenter_score_threshold)
+    path = ensure_segmenter(cfg)
+    if read_weights_file(path)[1].get("format") == REGIONS_FORMAT:
+        return LearnedMasks(path, min_pixels=p.region_min_pixels, score_threshold=p.segmenter_score_threshold,
+                            secondary=p.region_secondary)
+    return LearnedMasks(path, min_pixels=p.segmenter_min_pixels, score_threshold=p.segmenter_score_threshold)
 
 
 __all__ = ["Detection", "OracleNoise", "OracleMasks", "PrecomputedMasks", "PrecomputedWriter", "write_precomputed",

@@ -52,16 +52,21 @@ UNSEEN_SPLIT = "valid_unseen"
 
 def collect(cfg, split: str, max_frames: int, *, frame_source=None, progress: bool = True) -> list[Frame]:
     """Frames with instances from a split of `cfg.data.root` (kept at frame size)."""
+    it = stream(cfg, split, max_frames, frame_source=frame_source)
+    return list(progress_bar(it, total=max_frames, desc=f"frames ({split})", unit="frame", disable=not progress))
+
+
+def stream(cfg, split: str, max_frames: int, *, frame_source=None):
+    """`collect`'s frames one at a time, rendered as they are asked for (none kept)."""
     root = Path(cfg.data.root)
     frame_source = frame_source or config_frame_source(cfg)
     if cfg.data.source != "sim" and frame_source is None:
         raise WeightsError(f"data.source={cfg.data.source!r}: the default perception weights are learned from "
                            "simulator frames; set perception.encoder_weights (e.g. a converted torchvision "
                            "ResNet-18) and perception.segmenter_weights to existing files")
-    it = sample_frames(root, split, max_frames=max_frames, stride=cfg.perception.frame_stride,
-                       frame_size=cfg.env.frame_size, splits_file=cfg.data.splits_file, seed=cfg.data.sim_seed,
-                       frame_source=frame_source)
-    return list(progress_bar(it, total=max_frames, desc=f"frames ({split})", unit="frame", disable=not progress))
+    return sample_frames(root, split, max_frames=max_frames, stride=cfg.perception.frame_stride,
+                         frame_size=cfg.env.frame_size, splits_file=cfg.data.splits_file, seed=cfg.data.sim_seed,
+                         frame_source=frame_source)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -209,14 +214,91 @@ def ensure_encoder(cfg, *, progress: bool = True) -> Path:
 # segmenter
 
 
+def _unseen(cfg, frame_source, progress, eval_frames, eval_interactions, report):
+    """The valid_unseen frames and expert interactions a segmenter is reported on (or the
+    reason in `report['unseen_error']`)."""
+    p = cfg.perception
+    if p.eval_max_frames <= 0:
+        return eval_frames, eval_interactions
+    try:
+        if eval_frames is None:
+            eval_frames = collect(cfg, UNSEEN_SPLIT, p.eval_max_frames, frame_source=frame_source, progress=progress)
+        if eval_interactions is None and frame_source is None:
+            eval_interactions = interaction_frames(cfg.data.root, UNSEEN_SPLIT, max_frames=p.eval_max_frames,
+                                                   frame_size=cfg.env.frame_size, splits_file=cfg.data.splits_file,
+                                                   seed=cfg.data.sim_seed)
+    except Exception as e:  # no unseen split: report without it
+        report["unseen_error"] = str(e)
+    return eval_frames, eval_interactions
+
+
+def train_region_segmenter(cfg, *, out: Path, frame_source=None, progress: bool = True,
+                           train_frames: list[Frame] | None = None, eval_frames: list[Frame] | None = None,
+                           eval_interactions: list | None = None) -> Path:
+    """`perception.segmenter_kind='regions'`: describe the regions of up to
+    `segmenter_max_frames` training frames (cached in the work folder, so a crash resumes after
+    them), train the region MLP (resumable), and report on valid_unseen frames: mean IoU, AP@0.5,
+    per class and for the small pickupables, the same on noisy and JPEG-compressed frames, the
+    experts' interaction targets, and the time per frame."""
+    from moca_jax.perception.segmenter.classifier import (RegionSegmenter, load_region_data, region_data,
+                                                          save_region_data, save_region_segmenter, train_classifier)
+    from moca_jax.perception.segmenter.metrics import evaluate_robustness
+
+    p = cfg.perception
+    work = out.with_suffix(".work")
+    work.mkdir(parents=True, exist_ok=True)
+    timings = {}
+    t0 = time.perf_counter()
+    cache = work / "regions.npz"
+    data = load_region_data(cache)
+    if data is None:
+        frames = train_frames if train_frames is not None else stream(cfg, cfg.data.train_split,
+                                                                      p.segmenter_max_frames,
+                                                                      frame_source=frame_source)
+        total = len(train_frames) if train_frames is not None else p.segmenter_max_frames
+        data = region_data(frames, p.region_threshold, augment=p.region_augment, seed=cfg.train.seed, total=total,
+                           progress=progress)
+        save_region_data(cache, data)
+    timings["regions_s"] = round(time.perf_counter() - t0, 1)  # of this call (cached: the load)
+    t0 = time.perf_counter()
+    weights = train_classifier(data, hidden=p.region_hidden, layers=p.region_layers, steps=p.region_steps,
+                               batch=p.region_batch, lr=p.region_lr, balance=p.region_balance, seed=cfg.train.seed,
+                               work_dir=work, checkpoint_every=p.checkpoint_every * 10, progress=progress)
+    timings["train_s"] = round(time.perf_counter() - t0, 1)
+    report = {"kind": "regions", "train_regions": int(len(data.targets)), "augment": p.region_augment,
+              "train_classes": int(len(np.unique(data.targets))), "threshold": p.region_threshold,
+              "hidden": p.region_hidden, "layers": p.region_layers, "steps": p.region_steps,
+              "batch_size": p.region_batch, "timings": timings}
+    eval_frames, eval_interactions = _unseen(cfg, frame_source, progress, eval_frames, eval_interactions, report)
+    seg = RegionSegmenter(weights, threshold=p.region_threshold, min_pixels=p.region_min_pixels,
+                          score_threshold=p.segmenter_score_threshold, secondary=p.region_secondary)
+    focus = {it.class_id for it in eval_interactions} if eval_interactions else None
+    if eval_frames:
+        t0 = time.perf_counter()
+        dets = seg.detect(np.stack([f.rgb for f in eval_frames]))
+        timings["detect_ms_per_frame"] = round(1000 * (time.perf_counter() - t0) / len(eval_frames), 1)
+        report.update({f"unseen_{k}": v for k, v in evaluate_detections(eval_frames, dets, focus=focus).items()})
+        report["unseen_robustness"] = evaluate_robustness(seg.detect, eval_frames)
+    if eval_interactions:
+        dets = seg.detect(np.stack([it.frame.rgb for it in eval_interactions]))
+        report["unseen_interactions"] = evaluate_interactions(eval_interactions, dets)
+    save_region_segmenter(out, weights, {"threshold": p.region_threshold, "report": report})
+    write_json(out.with_suffix(".json"), report, indent=1, sort_keys=False, ensure_ascii=False)
+    return out
+
+
 def train_default_segmenter(cfg, *, out: str | os.PathLike | None = None, frame_source=None, progress: bool = True,
                             train_frames: list[Frame] | None = None, eval_frames: list[Frame] | None = None,
                             eval_interactions: list | None = None) -> Path:
-    """Train (or resume) the segmenter of `cfg`; writes the weights and a JSON report of its
-    unseen-scene quality (`unseen_*`: mean IoU, AP@0.5, per class, and on the interaction
-    targets of the split's experts); returns the path."""
+    """Train (or resume) the segmenter of `cfg` (`perception.segmenter_kind`); writes the weights
+    and a JSON report of its unseen-scene quality (`unseen_*`: mean IoU, AP@0.5, per class, and
+    on the interaction targets of the split's experts); returns the path."""
     p = cfg.perception
     out = Path(out) if out else default_segmenter_path(cfg)
+    if p.segmenter_kind == "regions":
+        return train_region_segmenter(cfg, out=out, frame_source=frame_source, progress=progress,
+                                      train_frames=train_frames, eval_frames=eval_frames,
+                                      eval_interactions=eval_interactions)
     bias = _background_bias(p.segmenter_background_bias)
     timings = {}
     t0 = time.perf_counter()
@@ -234,20 +316,11 @@ def train_default_segmenter(cfg, *, out: str | os.PathLike | None = None, frame_
                                 seed=cfg.train.seed, work_dir=out.with_suffix(".work"),
                                 checkpoint_every=p.checkpoint_every, progress=progress)
     timings["train_s"] = round(time.perf_counter() - t0, 1)  # of this call (a resumed run: the rest)
-    report = {"train_frames": len(train_frames), "size": p.segmenter_size, "width": p.segmenter_width,
-              "levels": p.segmenter_levels, "stem": p.segmenter_stem, "steps": p.segmenter_steps,
-              "batch_size": p.segmenter_batch_size, "crop": p.segmenter_crop, "timings": timings}
-    if p.eval_max_frames > 0:
-        try:
-            if eval_frames is None:
-                eval_frames = collect(cfg, UNSEEN_SPLIT, p.eval_max_frames, frame_source=frame_source,
-                                      progress=progress)
-            if eval_interactions is None and frame_source is None:
-                eval_interactions = interaction_frames(cfg.data.root, UNSEEN_SPLIT, max_frames=p.eval_max_frames,
-                                                       frame_size=cfg.env.frame_size,
-                                                       splits_file=cfg.data.splits_file, seed=cfg.data.sim_seed)
-        except Exception as e:  # no unseen split: report without it
-            report["unseen_error"] = str(e)
+    report = {"kind": "unet", "train_frames": len(train_frames), "size": p.segmenter_size,
+              "width": p.segmenter_width, "levels": p.segmenter_levels, "stem": p.segmenter_stem,
+              "steps": p.segmenter_steps, "batch_size": p.segmenter_batch_size, "crop": p.segmenter_crop,
+              "timings": timings}
+    eval_frames, eval_interactions = _unseen(cfg, frame_source, progress, eval_frames, eval_interactions, report)
     seg = Segmenter(variables, size=p.segmenter_size, width=p.segmenter_width, levels=p.segmenter_levels,
                     stem=p.segmenter_stem, min_pixels=p.segmenter_min_pixels,
                     score_threshold=p.segmenter_score_threshold, batch_size=16)

@@ -142,7 +142,7 @@ def expected_grid(cfg) -> tuple[int, int, int] | None:
     if cfg.data.source == "alfred":
         return None
     p = cfg.perception
-    if p.mode == "semantic":
+    if p.mode in ("semantic", "predicted"):
         return (p.semantic_grid, p.semantic_grid, semantic_channels(p.semantic_depth))
     from moca_jax.perception.resnet import feature_channels, output_grid
 

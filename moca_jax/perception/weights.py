@@ -30,7 +30,9 @@ ENCODER_FIELDS = ("image_size", "encoder_width", "pretrain_steps", "pretrain_bat
 SEGMENTER_FIELDS = ("segmenter_size", "segmenter_width", "segmenter_levels", "segmenter_stem", "segmenter_steps",
                     "segmenter_batch_size", "segmenter_crop", "segmenter_lr", "segmenter_fg_weight",
                     "segmenter_class_balance", "segmenter_boundary_weight", "segmenter_focal_gamma",
-                    "segmenter_background_bias", "segmenter_augment", "segmenter_max_frames", "frame_stride")
+                    "segmenter_background_bias", "segmenter_augment", "segmenter_max_frames", "frame_stride",
+                    "segmenter_kind", "region_threshold", "region_hidden", "region_layers", "region_steps",
+                    "region_batch", "region_lr", "region_balance", "region_augment")
 
 
 class WeightsMissing(FileNotFoundError):
@@ -82,10 +84,18 @@ def cached_weights(configured: str, key: str, default: Path, build: Callable[[Pa
 
 
 def encoder_record(cfg) -> dict | None:
-    """What names the encoder of `cfg`'s features: {'mode': 'semantic'} or {'mode': 'resnet',
-    'path', 'sha256'}; None while its weights do not exist (e.g. features made by hand)."""
+    """What names the encoder of `cfg`'s features: {'mode': 'semantic'}, or {'mode': 'resnet' or
+    'predicted', 'path', 'sha256'} of the encoder's or the segmenter's weights; None while they
+    do not exist (e.g. features made by hand)."""
     if cfg.perception.mode == "semantic":
         return {"mode": "semantic"}
+    if cfg.perception.mode == "predicted":  # the segmenter whose class probabilities make the features
+        try:
+            path = cached_weights(cfg.perception.segmenter_weights, "segmenter_weights", default_segmenter_path(cfg),
+                                  None)
+        except WeightsMissing:
+            return None
+        return {"mode": "predicted", "path": str(path), "sha256": file_digest(path)}
     try:
         path = cached_weights(cfg.perception.encoder_weights, "encoder_weights", default_encoder_path(cfg), None)
     except WeightsMissing:
@@ -108,16 +118,17 @@ def run_encoder_config(run_cfg, run_dir: str | os.PathLike | None):
     if path is None or not path.is_file():
         return run_cfg
     record = json.loads(path.read_text())
-    if record.get("mode") != "resnet":
+    if record.get("mode") not in ("resnet", "predicted"):
         return run_cfg
     weights = Path(record["path"])
+    key, what = ("encoder_weights", "encoder") if record["mode"] == "resnet" else ("segmenter_weights", "segmenter")
     if not weights.is_file():
-        raise WeightsMissing(f"{path}: the run was trained with the encoder {str(weights)!r}, which does not "
-                             f"exist any more; restore it (or set perception.encoder_weights to a copy)")
+        raise WeightsMissing(f"{path}: the run was trained with the {what} {str(weights)!r}, which does not "
+                             f"exist any more; restore it (or set perception.{key} to a copy)")
     if file_digest(weights) != record["sha256"]:
-        raise WeightsMissing(f"{path}: the encoder {str(weights)!r} is not the one the run was trained with "
+        raise WeightsMissing(f"{path}: the {what} {str(weights)!r} is not the one the run was trained with "
                              f"(digest {file_digest(weights)}, trained with {record['sha256']})")
-    perception = dataclasses.replace(run_cfg.perception, encoder_weights=str(weights))
+    perception = dataclasses.replace(run_cfg.perception, **{key: str(weights)})
     return dataclasses.replace(run_cfg, perception=perception)
 
 

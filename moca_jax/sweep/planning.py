@@ -107,14 +107,21 @@ def write_episode_outcomes(eval_dir: Path, splits) -> dict:
 
 
 # The instance segmenter is trained apart from the policy (lazily, for evaluations with learned
-# masks): its settings key the evaluation, not the trained model.
-SEGMENTER_PREFIX = "segmenter_"
+# masks): its settings key the evaluation, not the trained model, unless the policy's features
+# come from it too (perception.mode='predicted').
+SEGMENTER_PREFIXES = ("segmenter_", "region_")
+
+
+def _is_segmenter_key(key: str) -> bool:
+    return key.startswith(SEGMENTER_PREFIXES)
 
 
 def train_hash(cfg: Config) -> str:
-    """What determines a trained model: every section but `eval`, less the segmenter's keys."""
+    """What determines a trained model: every section but `eval`, less the segmenter's keys
+    (kept with perception.mode='predicted', whose features the segmenter makes)."""
     d = {k: v for k, v in identity_dict(cfg).items() if k in TRAIN_SECTIONS}
-    d["perception"] = {k: v for k, v in d["perception"].items() if not k.startswith(SEGMENTER_PREFIX)}
+    if cfg.perception.mode != "predicted":
+        d["perception"] = {k: v for k, v in d["perception"].items() if not _is_segmenter_key(k)}
     return stable_hash(d)
 
 
@@ -123,7 +130,7 @@ def eval_hash(cfg: Config) -> str:
     d = identity_dict(cfg)
     per = d["perception"]
     return stable_hash({"eval": d["eval"],
-                        "segmenter": {k: v for k, v in per.items() if k.startswith(SEGMENTER_PREFIX)}})
+                        "segmenter": {k: v for k, v in per.items() if _is_segmenter_key(k)}})
 
 
 def seeds_for(base_seed: int, n: int) -> list[int]:

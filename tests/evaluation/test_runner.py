@@ -141,3 +141,37 @@ def test_test_split_runs_unscored_for_the_leaderboard(tmp_path):
     dump = export_actions({"tests_seen": load_records(tmp_path / "o", "tests_seen")}, tmp_path / "a.json")
     assert [list(d) for d in dump["tests_seen"]] == [["t0"], ["t0"]]
     assert all(len(d["t0"]) > 0 for d in dump["tests_seen"])
+
+
+def test_learned_masks_train_the_segmenter_once_and_say_so(data, tmp_path, monkeypatch, capsys):
+    """eval.mask_generator=learned with no segmenter: the evaluation trains it once (in the data
+    root), saying so and how long it took; the next evaluation names the one it loads."""
+    import numpy as np
+
+    from moca_jax.perception import pretrain
+    from moca_jax.perception.segmenter import save_region_segmenter
+    from moca_jax.perception.segmenter.classifier import init_mlp
+    from moca_jax.perception.segmenter.regions import N_FEATURES
+
+    trained = []
+
+    def fake_ensure(cfg, progress=True):
+        path = pretrain.default_segmenter_path(cfg)
+        if not path.is_file():
+            trained.append(path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            weights = {"layers": init_mlp([N_FEATURES, 8, 119], 0), "mean": np.zeros(N_FEATURES, np.float32),
+                       "std": np.ones(N_FEATURES, np.float32)}
+            save_region_segmenter(path, weights, {"threshold": 6.0})
+        return path
+
+    monkeypatch.setattr(pretrain, "ensure_segmenter", fake_ensure)
+    cfg = _make_cfg(mask_generator="learned")
+    cfg.data.root = str(tmp_path / "root")
+    for out in ("a", "b"):
+        evaluate(cfg, agent="expert_ocl", data_root=data, splits=["valid_unseen"], out_dir=tmp_path / out,
+                 progress=False, env_factory=FAKE)
+    printed = capsys.readouterr().out
+    assert len(trained) == 1 and str(tmp_path / "root" / "perception") in str(trained[0])
+    assert "no segmenter at" in printed and "segmenter trained in" in printed
+    assert f"learned masks: segmenter {trained[0]}" in printed

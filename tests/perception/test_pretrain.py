@@ -61,8 +61,9 @@ def test_pretrain_writes_cached_loadable_encoder(tmp_path, tiny_cfg):
 
 
 def test_default_segmenter_is_cached_with_a_report(tmp_path, tiny_cfg):
-    cfg = tiny_cfg.replace("perception.segmenter_size=32", "perception.segmenter_width=4",
-                           "perception.segmenter_levels=3", "perception.segmenter_crop=16",
+    cfg = tiny_cfg.replace("perception.segmenter_kind=unet", "perception.segmenter_size=32",
+                           "perception.segmenter_width=4", "perception.segmenter_levels=3",
+                           "perception.segmenter_crop=16",
                            "perception.segmenter_steps=0", "perception.segmenter_batch_size=4",
                            "perception.checkpoint_every=1")
     frames = synthetic_frames(6, 48, seed=3)

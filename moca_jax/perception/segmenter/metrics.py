@@ -3,11 +3,22 @@ find the experts' interaction targets."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from moca_jax.alfred_spec import CLASSES, class_id
 from moca_jax.perception.frames import Frame, class_map
 from moca_jax.perception.segmenter.model import N_CLASSES
+
+# The small pickupable classes, reported as their own group: the pickupable classes of the
+# simulator's catalogue whose longest side is at most 30 cm and the other two at most 12 cm
+# (an apple, an egg, a knife, a credit card; tests/perception check the list against it).
+SMALL_PICKUPABLES = ('Apple', 'Tomato', 'Potato', 'Egg', 'AppleSliced', 'TomatoSliced', 'PotatoSliced',
+                     'LettuceSliced', 'BreadSliced', 'EggCracked', 'Mug', 'Cup', 'Knife', 'ButterKnife', 'Fork',
+                     'Spoon', 'Ladle', 'DishSponge', 'SaltShaker', 'PepperShaker', 'Glassbottle', 'PaperTowelRoll',
+                     'RemoteControl', 'KeyChain', 'CreditCard', 'Watch', 'CellPhone', 'Pen', 'Pencil', 'CD',
+                     'AlarmClock', 'Statue', 'TissueBox', 'SoapBar', 'SoapBottle', 'ToiletPaper', 'SprayBottle',
+                     'ScrubBrush', 'Candle')
 
 
 # ----------------------------------------------------------------------------------------------
@@ -40,8 +51,9 @@ def evaluate_detections(frames: list[Frame], detections: list[list], iou_thresho
     frames, each matched to the unmatched ground-truth instance of its class with the highest
     IoU (a true positive at >= `iou_threshold`), area under the interpolated precision-recall
     curve; averaged over the classes with ground truth. `per_class` has both per class name;
-    with `focus` (class ids, e.g. the interaction targets) `focus_mean_iou` / `focus_ap50`
-    average over those classes only."""
+    `small_mean_iou` / `small_ap50` average over the SMALL_PICKUPABLES present; with `focus`
+    (class ids, e.g. the interaction targets) `focus_mean_iou` / `focus_ap50` average over those
+    classes only."""
     inter = np.zeros(N_CLASSES)
     union = np.zeros(N_CLASSES)
     present = np.zeros(N_CLASSES, bool)
@@ -88,6 +100,11 @@ def evaluate_detections(frames: list[Frame], detections: list[list], iou_thresho
            "per_class": {CLASSES[c]: {"iou": round(iou_c[c], 4), "ap50": round(ap_c[c], 4),
                                       "gt_instances": int(n_gt[c])}
                          for c in sorted(iou_c)}}
+    small = sorted(c for c in (class_id(n) for n in SMALL_PICKUPABLES) if c in iou_c)
+    out["small_classes"] = len(small)
+    out["small_mean_iou"] = float(np.mean([iou_c[c] for c in small])) if small else 0.0
+    out["small_ap50"] = float(np.mean([ap_c[c] for c in small])) if small else 0.0
+    out["detections_per_instance"] = out["detections"] / max(out["gt_instances"], 1)
     if focus is not None:
         fc = sorted(c for c in focus if c in iou_c)
         out["focus_classes"] = len(fc)
@@ -131,3 +148,38 @@ def evaluate_interactions(interactions: list, detections: list[list], iou_thresh
     out["by_action"] = {a: summary([r for r in rows if r[0] == a]) for a in sorted({r[0] for r in rows})}
     return out
 
+
+
+# ----------------------------------------------------------------------------------------------
+# robustness: the same frames with sensor noise and with JPEG compression
+
+PERTURBATIONS = ("clean", "noise4", "jpeg90")
+
+
+def perturb(rgb: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
+    """(H, W, 3) uint8 RGB: 'clean' as it is, 'noise4' with Gaussian noise of sigma 4 / 255 per
+    channel, 'jpeg90' through OpenCV's JPEG at quality 90 (chroma subsampled, as cameras save)."""
+    if kind == "clean":
+        return rgb
+    if kind == "noise4":
+        return np.clip(rgb.astype(np.float32) + rng.normal(0.0, 4.0, rgb.shape), 0, 255).astype(np.uint8)
+    if kind == "jpeg90":
+        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 90])
+        return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    raise ValueError(f"unknown perturbation {kind!r}; expected one of {', '.join(PERTURBATIONS)}")
+
+
+def evaluate_robustness(detect, frames: list[Frame], seed: int = 0) -> dict:
+    """`evaluate_detections` of `detect(rgb_NHW3) -> detections per frame` on the clean, the
+    noisy and the JPEG-compressed frames: {kind: {mean_iou, ap50, small_mean_iou}} and each
+    kind's mean IoU relative to the clean frames'."""
+    out = {}
+    for kind in PERTURBATIONS:
+        rng = np.random.default_rng(seed)
+        rgb = np.stack([perturb(f.rgb, kind, rng) for f in frames])
+        r = evaluate_detections(frames, detect(rgb))
+        out[kind] = {k: r[k] for k in ("mean_iou", "ap50", "small_mean_iou")}
+    clean = out["clean"]["mean_iou"]
+    for kind in PERTURBATIONS[1:]:
+        out[kind]["mean_iou_vs_clean"] = out[kind]["mean_iou"] / clean if clean > 0 else 0.0
+    return out

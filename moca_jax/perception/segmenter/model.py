@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from moca_jax.alfred_spec import CLASSES
-from moca_jax.perception.convert import WeightsError, flatten, unflatten
+from moca_jax.perception.convert import WeightsError, flatten, read_weights_file, unflatten
 from moca_jax.perception.resnet import normalize
 from moca_jax.util import atomic_path
 
@@ -140,16 +140,8 @@ def save_segmenter(path: str | os.PathLike, variables: dict, meta: dict) -> Path
 
 
 def load_segmenter(path: str | os.PathLike) -> tuple[dict, dict]:
-    path = Path(path)
-    if not path.is_file():
-        raise WeightsError(f"segmenter weights {str(path)!r} do not exist (train them with "
-                           "`python -m moca_jax.perception segmenter --data DIR`)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        meta = json.loads(str(arrays.pop("__meta__")))
-    except Exception as e:
-        raise WeightsError(f"segmenter weights {str(path)!r} could not be read: {type(e).__name__}: {e}") from None
+    arrays, meta = read_weights_file(path, "segmenter weights",
+                                     "train them with `python -m moca_jax.perception segmenter --config C`")
     if meta.get("format") != FORMAT:
         raise WeightsError(f"{str(path)!r}: format {meta.get('format')!r}, expected {FORMAT!r}")
     return unflatten(arrays), meta
