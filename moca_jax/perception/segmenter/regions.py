@@ -26,6 +26,8 @@ and integral images over the frame:
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -81,6 +83,13 @@ def _box_mean(integral: np.ndarray, y0, x0, y1, x1) -> np.ndarray:
 N_FEATURES = 60
 
 
+@functools.lru_cache(maxsize=4)
+def _coordinate_moments(H: int, W: int) -> tuple[np.ndarray, ...]:
+    """y, x, y * y, x * x, x * y of every pixel, row-major (float64: region sums of squares reach 1e9)."""
+    ys, xs = np.divmod(np.arange(H * W, dtype=np.float64), W)
+    return ys, xs, ys * ys, xs * xs, xs * ys
+
+
 # hue (OpenCV's 0..179, half degrees) as a unit vector
 _HUE_COS = np.cos(np.arange(256) * (np.pi / 90.0))
 _HUE_SIN = np.sin(np.arange(256) * (np.pi / 90.0))
@@ -88,7 +97,7 @@ _HUE_SIN = np.sin(np.arange(256) * (np.pi / 90.0))
 
 def describe(rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """(n, N_FEATURES) float32 descriptors of regions 1..n (every label present; see the module
-    docstring). One sort of the pixels by region, then sums over each region's run."""
+    docstring): sums over each region by weighted bincounts, its box from one sort of the pixels."""
     H, W = labels.shape
     n = int(labels.max())
     lab = labels.ravel() - 1
@@ -98,17 +107,15 @@ def describe(rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
     starts = np.concatenate([[0], np.cumsum(area[:-1]).astype(np.int64)])
     a = np.maximum(area, 1)
     rgb = np.ascontiguousarray(rgb, np.uint8)
-    rows, cols = np.divmod(order, W)  # the pixels' coordinates, in region order
-    ys, xs = rows.astype(np.float64), cols.astype(np.float64)
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV).reshape(-1, 3)[order]
-    f = rgb.reshape(-1, 3)[order] / 255.0
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV).reshape(-1, 3)
+    f = rgb.reshape(-1, 3) / 255.0
     sat = hsv[:, 1] / 255.0
-    pix = np.empty((len(order), 15))
-    pix[:, 0], pix[:, 1], pix[:, 2], pix[:, 3], pix[:, 4] = ys, xs, ys * ys, xs * xs, xs * ys
-    pix[:, 5:8], pix[:, 8:11] = f, f * f
-    pix[:, 11], pix[:, 12] = hsv[:, 2] / 255.0, sat
-    pix[:, 13], pix[:, 14] = _HUE_COS[hsv[:, 0]] * sat, _HUE_SIN[hsv[:, 0]] * sat
-    sums = np.add.reduceat(pix, starts, axis=0) / a[:, None]
+    # per-pixel quantities summed over each region: one weighted bincount each (no copies in
+    # region order, which cost more than the sums)
+    per_pixel = [*_coordinate_moments(H, W), f[:, 0], f[:, 1], f[:, 2], f[:, 0] ** 2, f[:, 1] ** 2, f[:, 2] ** 2,
+                 hsv[:, 2] / 255.0, sat, _HUE_COS[hsv[:, 0]] * sat, _HUE_SIN[hsv[:, 0]] * sat]
+    sums = np.stack([np.bincount(lab, weights=w, minlength=n) for w in per_pixel], 1) / a[:, None]
+    rows, cols = np.divmod(order, W)  # the pixels' coordinates, in region order
     cy, cx, yy, xx, xy = sums[:, :5].T
     col, colsq, look = sums[:, 5:8], sums[:, 8:11], sums[:, 11:15]
     vyy, vxx, vxy = np.maximum(yy - cy ** 2, 0), np.maximum(xx - cx ** 2, 0), xy - cx * cy
