@@ -8,11 +8,13 @@
              trained run used (its encoder.json): looked up, never made
   pretrain   default weights from simulator frames of training scenes: ensure_encoder,
              ensure_segmenter
-  segmenter  per-pixel class + boundary network, instances, mean IoU / AP@0.5 (a package:
-             model, training, metrics)
+  segmenter  the learned instance segmenters: regions classified by an MLP (regions,
+             classifier; the default) or the per-pixel U-Net (model, training); metrics
+  semantic   privileged features: the 7x7 grid of class occupancy from the instance map
+  predicted  the same grid from the region segmenter's class probabilities (pixels only)
   masks      mask generators for OCL: OracleMasks, LearnedMasks, PrecomputedMasks
   features   extract_features: every trajectory's frames (+ DA variants) -> FeatureStore
-  trainer    the small resumable training loop the two learners share
+  trainer    the small resumable training loop the learners share
 
 CLI: `python -m moca_jax.perception --help`.
 """

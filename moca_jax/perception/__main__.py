@@ -10,8 +10,10 @@ from pathlib import Path
 EPILOG = """commands:
   pretrain        pretrain the frozen ResNet-18 on simulator frames (training split), report
                   its cell accuracy on valid_unseen frames; resumable and cached
-  segmenter       train the instance segmenter (mask generator) on simulator frames; report mean
-                  IoU and AP@0.5 on valid_unseen frames; resumable and cached
+  segmenter       train the instance segmenter (mask generator; perception.segmenter_kind) on
+                  simulator frames; report mean IoU, AP@0.5, the small pickupables, noisy and
+                  JPEG frames and the experts' interaction targets on valid_unseen frames;
+                  resumable and cached
   features        extract encoder features for every trajectory (train: + DA variants);
                   resumable, cached per variant
   eval-masks      mask quality of a generator on a split's frames: mean IoU, AP@0.5, per

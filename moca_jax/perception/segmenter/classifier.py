@@ -291,8 +291,6 @@ class RegionSegmenter:
     class): NumPy's BLAS threads spin badly on a shared 2-core machine (60 ms a frame seen for
     three small matmuls), XLA's take well under a millisecond."""
 
-    kind = "regions"
-
     def __init__(self, weights: dict, *, threshold: float = 6.0, min_pixels: int = 4,
                  score_threshold: float = 0.05, secondary: float = 0.1, meta: dict | None = None):
         self.layers = [{k: jnp.asarray(v, jnp.float32) for k, v in layer.items()} for layer in weights["layers"]]
