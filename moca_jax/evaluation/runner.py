@@ -482,13 +482,17 @@ def _ensure_segmenter(cfg: Config, progress: bool) -> None:
     here, once (in `<data.root>/perception/`, from the config's training frames), saying so and
     how long it took; the workers then load it."""
     from moca_jax.perception.pretrain import ensure_segmenter
-    from moca_jax.perception.weights import default_segmenter_path
+    from moca_jax.perception.weights import WeightsMissing, cached_weights, default_segmenter_path
 
-    path = Path(cfg.perception.segmenter_weights) if cfg.perception.segmenter_weights else default_segmenter_path(cfg)
-    if path.is_file():
-        print(f"learned masks: segmenter {path}", flush=True)
-        return
     p = cfg.perception
+    path = default_segmenter_path(cfg)
+    try:
+        print(f"learned masks: segmenter {cached_weights(p.segmenter_weights, 'segmenter_weights', path, None)}",
+              flush=True)
+        return
+    except WeightsMissing:
+        if p.segmenter_weights:  # a named file that is not there is not trained in its place
+            raise
     print(f"learned masks: no segmenter at {path}; training one (perception.segmenter_kind={p.segmenter_kind}) "
           f"on up to {p.segmenter_max_frames} frames of {Path(cfg.data.root) / cfg.data.train_split}", flush=True)
     t0 = time.time()

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from moca_jax.perception.convert import load_encoder_variables
+from moca_jax.perception.convert import WeightsError, load_encoder_variables
 from moca_jax.perception.resnet import ResNet18, feature_channels, init_variables, normalize, output_grid
 from moca_jax.perception.semantic import SemanticEncoder
 from moca_jax.perception.weights import cached_weights, default_encoder_path
@@ -117,7 +117,7 @@ def config_encoder(cfg, *, batch_size: int | None = None, progress: bool = True,
 def predicted_encoder(cfg, *, build: bool = True, progress: bool = True):
     """`perception.mode='predicted'`: the semantic grid predicted by the config's region segmenter."""
     from moca_jax.perception.predicted import PredictedEncoder
-    from moca_jax.perception.segmenter import RegionSegmenter
+    from moca_jax.perception.segmenter import RegionSegmenter, open_segmenter
     from moca_jax.perception.weights import default_segmenter_path
     from moca_jax.util import file_digest
 
@@ -128,8 +128,10 @@ def predicted_encoder(cfg, *, build: bool = True, progress: bool = True):
         path = ensure_segmenter(cfg, progress=progress)
     else:
         path = cached_weights(pcfg.segmenter_weights, "segmenter_weights", default_segmenter_path(cfg), None)
-    seg = RegionSegmenter.from_file(path, min_pixels=pcfg.region_min_pixels,
-                                    score_threshold=pcfg.segmenter_score_threshold, secondary=pcfg.region_secondary)
+    seg = open_segmenter(path, pcfg)
+    if not isinstance(seg, RegionSegmenter):
+        raise WeightsError(f"{str(path)!r}: perception.mode='predicted' needs a region segmenter's weights "
+                           f"(perception.segmenter_kind='regions'), this file is the U-Net's")
     return PredictedEncoder(seg, pcfg.semantic_grid, pcfg.semantic_scale, cfg.env.frame_size,
                             weights_digest=file_digest(path))
 

@@ -219,15 +219,9 @@ class LearnedMasks:
 def load_learned_masks(cfg) -> LearnedMasks:
     """The config's segmenter (`perception.segmenter_weights`, else the default, made if missing)."""
     from moca_jax.perception.pretrain import ensure_segmenter
+    from moca_jax.perception.segmenter import open_segmenter
 
-    from moca_jax.perception.segmenter import REGIONS_FORMAT, read_weights_file
-
-    p = cfg.perception
-    path = ensure_segmenter(cfg)
-    if read_weights_file(path)[1].get("format") == REGIONS_FORMAT:
-        return LearnedMasks(path, min_pixels=p.region_min_pixels, score_threshold=p.segmenter_score_threshold,
-                            secondary=p.region_secondary)
-    return LearnedMasks(path, min_pixels=p.segmenter_min_pixels, score_threshold=p.segmenter_score_threshold)
+    return LearnedMasks(open_segmenter(ensure_segmenter(cfg), cfg.perception))
 
 
 __all__ = ["Detection", "OracleNoise", "OracleMasks", "PrecomputedMasks", "PrecomputedWriter", "write_precomputed",

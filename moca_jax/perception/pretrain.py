@@ -277,8 +277,9 @@ def train_region_segmenter(cfg, *, out: Path, frame_source=None, progress: bool 
         t0 = time.perf_counter()
         dets = seg.detect(np.stack([f.rgb for f in eval_frames]))
         timings["detect_ms_per_frame"] = round(1000 * (time.perf_counter() - t0) / len(eval_frames), 1)
-        report.update({f"unseen_{k}": v for k, v in evaluate_detections(eval_frames, dets, focus=focus).items()})
-        report["unseen_robustness"] = evaluate_robustness(seg.detect, eval_frames)
+        clean = evaluate_detections(eval_frames, dets, focus=focus)
+        report.update({f"unseen_{k}": v for k, v in clean.items()})
+        report["unseen_robustness"] = evaluate_robustness(seg.detect, eval_frames, clean_report=clean)
     if eval_interactions:
         dets = seg.detect(np.stack([it.frame.rgb for it in eval_interactions]))
         report["unseen_interactions"] = evaluate_interactions(eval_interactions, dets)

@@ -46,12 +46,19 @@ from moca_jax.perception.segmenter.training import (SegData, augment_sample, cal
 
 
 
-def open_segmenter(path, **kw):
+def open_segmenter(path, perception=None, **kw):
     """The segmenter of a weights file, whichever kind wrote it (`RegionSegmenter` or the U-Net's
     `Segmenter`); `kw` are its inference settings (min_pixels, score_threshold; secondary for
-    the region segmenter)."""
+    the region segmenter). With a `PerceptionConfig` the unset ones are its settings for that
+    kind: `segmenter_score_threshold`, and `region_min_pixels` with `region_secondary` or the
+    U-Net's `segmenter_min_pixels`."""
     _, meta = read_weights_file(path)
-    if meta.get("format") == REGIONS_FORMAT:
+    regions = meta.get("format") == REGIONS_FORMAT
+    if perception is not None:
+        kw = {"score_threshold": perception.segmenter_score_threshold,
+              "min_pixels": perception.region_min_pixels if regions else perception.segmenter_min_pixels,
+              **({"secondary": perception.region_secondary} if regions else {}), **kw}
+    if regions:
         return RegionSegmenter.from_file(path, **kw)
     kw.pop("secondary", None)
     return Segmenter.from_file(path, **kw)

@@ -35,6 +35,7 @@ from moca_jax.alfred_spec import CLASSES
 from moca_jax.perception import convert
 from moca_jax.perception.convert import WeightsError
 from moca_jax.perception.frames import Frame, class_map
+from moca_jax.perception.segmenter.metrics import add_noise, jpeg
 from moca_jax.perception.segmenter.regions import N_FEATURES, describe, propose, region_targets
 from moca_jax.perception.trainer import train_loop
 from moca_jax.util import atomic_path, progress_bar
@@ -66,11 +67,8 @@ def degrade(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     the classifier learns the descriptors of regions as a camera would give them, not only the
     renderer's flat colours."""
     if rng.random() < 0.5:
-        sigma = rng.uniform(1.0, NOISE_MAX)
-        return np.clip(rgb.astype(np.float32) + rng.normal(0.0, sigma, rgb.shape), 0, 255).astype(np.uint8)
-    quality = int(rng.integers(*JPEG_QUALITY))
-    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        return add_noise(rgb, rng.uniform(1.0, NOISE_MAX), rng)
+    return jpeg(rgb, int(rng.integers(*JPEG_QUALITY)))
 
 
 def _frame_regions(frame: Frame, threshold: float, rng: np.random.Generator | None):

@@ -156,28 +156,41 @@ def evaluate_interactions(interactions: list, detections: list[list], iou_thresh
 PERTURBATIONS = ("clean", "noise4", "jpeg90")
 
 
+def add_noise(rgb: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """(H, W, 3) uint8 with Gaussian noise of `sigma` levels per channel."""
+    return np.clip(rgb.astype(np.float32) + rng.normal(0.0, sigma, rgb.shape), 0, 255).astype(np.uint8)
+
+
+def jpeg(rgb: np.ndarray, quality: int) -> np.ndarray:
+    """(H, W, 3) uint8 RGB through OpenCV's JPEG at `quality` (chroma subsampled, as cameras save)."""
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
 def perturb(rgb: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
     """(H, W, 3) uint8 RGB: 'clean' as it is, 'noise4' with Gaussian noise of sigma 4 / 255 per
-    channel, 'jpeg90' through OpenCV's JPEG at quality 90 (chroma subsampled, as cameras save)."""
+    channel, 'jpeg90' through JPEG at quality 90."""
     if kind == "clean":
         return rgb
     if kind == "noise4":
-        return np.clip(rgb.astype(np.float32) + rng.normal(0.0, 4.0, rgb.shape), 0, 255).astype(np.uint8)
+        return add_noise(rgb, 4.0, rng)
     if kind == "jpeg90":
-        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 90])
-        return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        return jpeg(rgb, 90)
     raise ValueError(f"unknown perturbation {kind!r}; expected one of {', '.join(PERTURBATIONS)}")
 
 
-def evaluate_robustness(detect, frames: list[Frame], seed: int = 0) -> dict:
+def evaluate_robustness(detect, frames: list[Frame], seed: int = 0, clean_report: dict | None = None) -> dict:
     """`evaluate_detections` of `detect(rgb_NHW3) -> detections per frame` on the clean, the
     noisy and the JPEG-compressed frames: {kind: {mean_iou, ap50, small_mean_iou}} and each
-    kind's mean IoU relative to the clean frames'."""
+    kind's mean IoU relative to the clean frames'. `clean_report`: the clean frames'
+    `evaluate_detections` where the caller has it already (they are not detected again)."""
     out = {}
     for kind in PERTURBATIONS:
-        rng = np.random.default_rng(seed)
-        rgb = np.stack([perturb(f.rgb, kind, rng) for f in frames])
-        r = evaluate_detections(frames, detect(rgb))
+        if kind == "clean" and clean_report is not None:
+            r = clean_report
+        else:
+            rng = np.random.default_rng(seed)
+            r = evaluate_detections(frames, detect(np.stack([perturb(f.rgb, kind, rng) for f in frames])))
         out[kind] = {k: r[k] for k in ("mean_iou", "ap50", "small_mean_iou")}
     clean = out["clean"]["mean_iou"]
     for kind in PERTURBATIONS[1:]:
