@@ -7,12 +7,12 @@ dropout (MOCA and quick.py: 0.3 on the visual features and the decoder's hidden 
 trajectories per validation split (120 episodes). `best_seen` / `best_unseen` are the
 checkpoints of the highest validation action accuracy (`train.best_by=action_acc`), not MOCA's
 lowest loss: the loss rises with the class head's confidence while accuracy still climbs, and
-picked the weaker checkpoint of one training in four. Measured (docs/results.md, lever rows
+picked the weaker checkpoint of one training in four. Measured (docs/history/2026-12-17.md, lever rows
 28-29): 33.33 and 35.00 % Task seen, 38.33 and 47.50 % unseen with seeds 125-126 (with MOCA's
 dropout, rows 16-27: 24.83 % seen on average over five trainings); 29 min 27 s end to end on a
 2-core EPYC of family 26, 1 h 22 min on the older AVX2 one under load.
 
-Both configs depart from MOCA in named switches (README, "Faithful by default"), cpu.py in
+Both configs depart from MOCA in named switches (docs/departures.md), cpu.py in
 quick.py's and in its dropout, both chiefly in `perception.mode='semantic'`: privileged per-cell
 class occupancy from the simulator's instance map instead of ResNet-18 features. Evaluation
 uses oracle instance masks, as quick.py does: this config sees the simulator's answers.
@@ -37,7 +37,7 @@ def get_config() -> Config:
     cfg.train.best_by = "action_acc"
     # No dropout (MOCA: 0.3 on the visual features and the decoder's hidden state): at 9,000 steps
     # the model underfits (train and validation action accuracy alike, about 90 %), and without
-    # dropout it fits faster and completes more tasks (docs/results.md, lever rows 28-29).
+    # dropout it fits faster and completes more tasks (docs/history/2026-12-17.md, lever rows 28-29).
     cfg.model.vis_dropout = 0.0
     cfg.model.hstate_dropout = 0.0
     cfg.eval.batch_episodes = 20

@@ -13,7 +13,7 @@ forcing) are unchanged. 34 trajectories per validation split (102 episodes each)
 
 `--set perception.mode=resnet` trains on the features of a ResNet-18 pretrained here for a few
 minutes on simulator frames (the settings below), which carry too little to learn from at this
-size (docs/results.md).
+size (docs/history/2026-12-12.md).
 """
 
 from moca_jax.config import Config

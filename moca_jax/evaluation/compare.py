@@ -9,7 +9,7 @@ evaluations of more episodes, for example of another generated validation set (`
 --data`), and each side's folders are pooled, an episode held by two of them counting once. The
 episodes both sides ran are paired by (task, repeat_idx[, subgoal_idx]),
 and the difference of their success rates gets the paired Agresti-Min interval
-(`sweep.stats.paired_proportion_difference_interval`): it counts only the episodes one side
+(`moca_jax.intervals.paired_proportion_difference_interval`): it counts only the episodes one side
 completed and the other did not, so it is much narrower than comparing two independent rates. It
 holds the evaluation's sampling noise over these episodes, not the training seed's: two trainings
 of one config differ by more.
@@ -33,7 +33,7 @@ from typing import Sequence
 
 from moca_jax.evaluation.runner import META_FILE
 from moca_jax.evaluation.store import ResultsLogError, SplitLogs, log_names
-from moca_jax.sweep.stats import paired_proportion_difference_interval
+from moca_jax.intervals import paired_proportion_difference_interval
 from moca_jax.util import format_table, write_json
 
 END_REASONS = ("stop", "max_fails", "max_steps", "subgoal", "error")

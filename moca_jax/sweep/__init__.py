@@ -16,11 +16,10 @@ that a checkout without the cache still has, and `--collect` still prints, every
 
 The table prints Task SR and Goal-Cond with the path-length-weighted value in parentheses, for
 each validation split, as mean ± the half-width of a 95 % Student-t interval over seeds (one seed:
-the value alone), with the paper's figure beside each.
+the value alone; computed by `moca_jax.intervals`), with the paper's figure beside each.
 
 The package, one job a module:
   presets.py    the paper's tables as presets, with the paper's numbers
-  stats.py      the Student-t interval over seeds
   planning.py   one Unit per (row, seed), its cache keys (train_hash, eval_hash) and folders
   execution.py  training and evaluation of the units: worker processes, locks, markers
   reports.py    summaries of the cached results and the printed table
@@ -32,10 +31,9 @@ from moca_jax.sweep.planning import (EVAL_DONE, EVAL_EPISODES, EVAL_RESULTS, KEP
                                      TRAIN_DONE, SweepError, Unit, eval_hash, plan, seeds_for, train_hash)
 from moca_jax.sweep.presets import IA_OE, INPUTS, METRICS, PRESETS, STREAMS, TABLE3, Preset, Row
 from moca_jax.sweep.reports import format_cell, markdown, summarise, table_rows
-from moca_jax.sweep.stats import mean_interval, student_t_cdf, student_t_ppf
 
 __all__ = ["LOCK", "allowed_jobs", "execute", "execute_group", "group_units", "EVAL_DONE", "EVAL_EPISODES",
            "EVAL_RESULTS", "KEPT_EVAL_FILES", "KEPT_RUN_FILES",
            "TRAIN_DONE", "SweepError", "Unit", "eval_hash", "plan", "seeds_for", "train_hash", "IA_OE", "INPUTS",
            "METRICS", "PRESETS", "STREAMS", "TABLE3", "Preset", "Row", "format_cell", "markdown", "summarise",
-           "table_rows", "mean_interval", "student_t_cdf", "student_t_ppf"]
+           "table_rows"]

@@ -7,10 +7,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+from moca_jax.intervals import (difference_interval, mean_interval, paired_proportion_difference_interval,
+                                proportion_difference_interval)
 from moca_jax.sweep.planning import EVAL_DONE, EVAL_EPISODES, EVAL_RESULTS, TRAIN_DONE, Unit
 from moca_jax.sweep.presets import METRICS, Preset
-from moca_jax.sweep.stats import (difference_interval, mean_interval, paired_proportion_difference_interval,
-                                  proportion_difference_interval)
 from moca_jax.util import format_table
 
 

@@ -8,7 +8,7 @@ from moca_jax.config import Config
 from moca_jax.evaluation.compare import CompareError, compare, format_comparison, main
 from moca_jax.evaluation.runner import evaluate
 from moca_jax.evaluation.store import ResultsLog
-from moca_jax.sweep.stats import paired_proportion_difference_interval
+from moca_jax.intervals import paired_proportion_difference_interval
 
 from tests.evaluation.fakes import make_traj, write_dataset
 

@@ -1,4 +1,4 @@
-"""README's recipe "Using ALFRED's own data", end to end, on real ALFRED annotations
+"""docs/alfred.md's recipe "ALFRED's trajectories and features", end to end, on real ALFRED annotations
 (../shared/alfred) with synthetic feat_conv files of the published shape: convert a root, write
 the subset's split file, train configs/alfred_feat_quick.py (tiny sizes), and every refusal
 on the way one clean message with exit code 2 that says what to do."""
@@ -105,7 +105,7 @@ def test_da_and_bad_files_are_one_message_before_training(root, tmp_path, capsys
     np.save(seen, np.load(seen)[:-1])
     assert train_cli.main(args) == 2
     err = capsys.readouterr().err
-    assert "2 feature file(s) cannot be used" in err and "Traceback" not in err
+    assert "2 feature files cannot be used" in err and "Traceback" not in err
     assert f"{unseen}: shape" in err and "channels-first?" in err and f"{seen}: " in err
     assert not (tmp_path / "runs").exists()  # refused before the run folder is made
     # the conversion, rerun, mends exactly those two

@@ -1,7 +1,13 @@
-"""Mean and the half-width of the two-sided Student-t interval over seeds, in pure Python
-(Student's t CDF through the regularised incomplete beta function; its quantile by bisection),
-and intervals for the difference of two rows: over seeds (Welch), or over episodes (paired where
-both rows ran the same episodes, else independent)."""
+"""Interval statistics in pure Python, shared by the sweeps and the paired comparison of two
+evaluations (the project's ground floor: it imports nothing of the project).
+
+- over seeds: the mean and the half-width of the two-sided Student-t interval (`mean_interval`;
+  Student's t CDF through the regularised incomplete beta function, its quantile by bisection),
+  and Welch's interval for the difference of two rows (`difference_interval`);
+- over episodes: Agresti-Caffo for the difference of two independent success rates
+  (`proportion_difference_interval`) and Agresti-Min for two rates measured on the same episodes
+  (`paired_proportion_difference_interval`, used by `moca_jax.sweep.reports` and
+  `moca_jax.evaluation.compare`)."""
 
 from __future__ import annotations
 
