@@ -39,6 +39,10 @@ def add_arguments(parser) -> None:
                         help="trained region segmenter .npz (default: random MLP weights of the default shape)")
     parser.add_argument("--features-region-frames", type=int, default=40,
                         help="simulator frames the region segmenter is timed on (default 40)")
+    parser.add_argument("--features-extraction-trajs", type=int, default=24,
+                        help="expert trajectories (300 px, valid_seen) of a fresh root on which whole feature "
+                             "extraction (replay, encode, write) is timed in 1 process and in one per core, "
+                             "semantic and, with --features-region-weights, predicted (default 24; 0: skip)")
 
 
 def run(args) -> list[dict]:
@@ -83,7 +87,7 @@ def run(args) -> list[dict]:
         rows.append({"model": "segmenter detect (+CC, masks)", "input": f"{FRAME}->{s}", "grid": f"{FRAME}x{FRAME}",
                      "batch": b, "device": device, "frames_per_s": b / t["median_s"],
                      "ms_per_frame": 1e3 * t["median_s"] / b, "first_call_s": t["first_s"], "load_1m": load})
-    return rows + _region_rows(args, load)
+    return rows + _region_rows(args, load) + _extraction_rows(args)
 
 
 def simulator_frames(n: int, size: int = FRAME, seed: int = 0) -> np.ndarray:
@@ -139,4 +143,60 @@ def _region_rows(args, load: float) -> list[dict]:
                      "device": "cpu (NumPy, OpenCV)", "frames_per_s": len(frames) / t["median_s"],
                      "ms_per_frame": 1e3 * t["median_s"] / len(frames), "first_call_s": t["first_s"],
                      "load_1m": load})
+    return rows
+
+
+def _extraction_rows(args) -> list[dict]:
+    """Whole feature extraction (`extract_features`: replay, encode, write) of a fresh root, in
+    one process and in `default_processes`; the features must be the same."""
+    import shutil
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from moca_jax.config import load_config
+    from moca_jax.data import schema
+    from moca_jax.data.features import FeatureStore
+    from moca_jax.env.generate import generate_dataset
+    from moca_jax.perception.encoder import config_encoder
+    from moca_jax.perception.features import default_processes, extract_features
+
+    n = getattr(args, "features_extraction_trajs", 0)
+    if n <= 0:
+        return []
+    cfg = load_config(Path(__file__).resolve().parents[2] / "configs" / "cpu.py")
+    modes = [("semantic", cfg.replace("perception.mode=semantic"))]
+    if getattr(args, "features_region_weights", ""):
+        modes.append(("predicted", cfg.replace("perception.mode=predicted", "perception.segmenter_kind=regions",
+                                               f"perception.segmenter_weights={args.features_region_weights}")))
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        generate_dataset(base, {"valid_seen": n}, seed=0, workers=min(os.cpu_count() or 1, 8),
+                         frame_size=FRAME, progress=False)
+
+        def features(root: Path) -> list[np.ndarray]:
+            return [np.asarray(FeatureStore(ref.dir).read("orig"))
+                    for ref in schema.iter_split(root, root / "splits.json", "valid_seen")]
+
+        for mode, mcfg in modes:
+            many = default_processes(config_encoder(mcfg, build=False), 1 << 30)  # one per core
+            first = None
+            for processes in dict.fromkeys((1, many)):
+                root = Path(tmp) / f"{mode}-{processes}"
+                shutil.copytree(base, root)
+                load = os.getloadavg()[0]
+                t0 = time.perf_counter()
+                summary = extract_features(mcfg, root, ["valid_seen"], progress=False, processes=processes)
+                seconds = time.perf_counter() - t0
+                out = features(root)
+                first = first or (summary["frames"] / seconds, out)
+                rows.append({"model": f"feature extraction, {mode} (replay, encode, write)",
+                             "input": f"{FRAME}x{FRAME}, {n} trajectories", "grid": "7x7x122",
+                             "batch": 1, "device": f"cpu, {processes} process(es)",
+                             "frames_per_s": summary["frames"] / seconds, "ms_per_frame": 1e3 * seconds /
+                             summary["frames"], "first_call_s": float("nan"), "load_1m": load,
+                             "speedup": summary["frames"] / seconds / first[0],
+                             "same_features": all(np.array_equal(a, b) for a, b in zip(out, first[1]))})
+                shutil.rmtree(root)
     return rows

@@ -8,8 +8,9 @@ Memory: XLA's buffers for one step (`xla_buffers_MB`: arguments + temporaries, f
 step's memory analysis) and the process's peak resident set (resource.getrusage ru_maxrss), read
 after each config's measurements; the latter is a high-water mark of the whole process (runtime and
 compiler included), so it only grows from row to row.
-Reference (MOCA's PyTorch code, same 2-core CPU, 2 threads): 1,680 ms/step at batch 4,
-2,562 ms at batch 16, peak 1.16 GB, 3.0 ms per decoder step.
+There is no column against MOCA's PyTorch step: a ratio means something only when both steps
+are timed side by side, in one run on one machine (docs/results.md has those, with the machine);
+a fixed reference measured on another CPU once read 1.5x where the side-by-side ratio was 3.2x.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ from moca_jax.training.step import TrainState, init_params, make_optimizer, make
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIGS = ("configs/paper.py", "configs/quick.py")
 DEFAULT_BATCHES = (4, 16)
-PYTORCH_MS = {4: 1680.0, 16: 2562.0}
 
 
 def add_arguments(parser):
@@ -104,8 +104,6 @@ def _bench_config(path: str, batch: int, args) -> dict:
            "grads": "plain" if args.train_plain_grads else "deferred",
            "params_M": count_params(params) / 1e6, "step_ms": ms, "step_cpu_ms": cpu_ms,
            "compile_s": compile_s, "xla_buffers_MB": xla_mb}
-    if batch in PYTORCH_MS and Path(path).stem == "paper":
-        row["speedup_vs_torch"] = PYTORCH_MS[batch] / ms
     if not args.train_no_decode:
         row["decode_step_ms"], row["decode_cpu_ms"] = _decode_latency(cfg, holder[0].params, b,
                                                                       vocab, args)

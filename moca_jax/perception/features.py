@@ -11,7 +11,11 @@ input size, dtype and augmentation seed, so that:
 - features made with other weights are rebuilt, never trusted.
 
 Frames of the next trajectories are replayed and augmented in background threads while the
-encoder runs on the current one.
+encoder runs on the current one. An encoder that runs on the host (`runs_on_host`: the semantic
+and the predicted features, NumPy and OpenCV, one core each) is instead run in `processes`
+spawned processes (default: one per core, at most 8), each replaying, encoding and writing
+whole trajectories with its own copy of the config's encoder; the ResNet runs in XLA, whose
+threads already take every core.
 
 ALFRED's frames are not re-rendered: with `raw_images=True` they are read from the full
 release's `<traj>/raw_images/*.jpg` (`frames.raw_image_frames`, the rows convert-feat picks),
@@ -25,10 +29,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import os
 import time
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -40,6 +45,9 @@ from moca_jax.data.features import RAW_IMAGES_KEY, FeatureError, FeatureStore
 from moca_jax.perception.encoder import FrozenEncoder, config_encoder, resize_frames
 from moca_jax.perception.frames import Frame, config_frame_source, raw_image_frames, replay
 from moca_jax.util import file_digest, progress_bar
+
+
+FRAMES_PER_PROCESS = 4000
 
 
 def feature_key(encoder: FrozenEncoder, perception_cfg) -> str:
@@ -96,7 +104,7 @@ def raw_images_encoder(cfg):
 def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequence[str] | None = None,
                      progress: bool = True, *, encoder: FrozenEncoder | None = None,
                      frame_source: Callable[..., list] | None = None, raw_images: bool = False,
-                     workers: int = 1) -> dict:
+                     workers: int = 1, processes: int | None = None) -> dict:
     """Extract (or complete) the features of `splits` under `root`; returns a summary dict.
 
     `encoder` defaults to the config's (`config_encoder(cfg)`, which makes the default weights when
@@ -104,24 +112,27 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
     frames` to the simulator's replay; `raw_images=True` reads ALFRED's `<traj>/raw_images/*.jpg`
     instead (see the module docstring); an encoder that `needs_depth` gets frames from
     `frame_source(traj, frame_size, depth=True)`. `workers` threads read and augment the frames of the
-    next trajectories while the encoder runs.
+    next trajectories while the encoder runs. `processes` > 1 shares the trajectories among that
+    many processes instead, each with the config's own encoder and frames (so `frame_source` must
+    be None, and a given `encoder` of another feature key than the config's is a FeatureError);
+    None: `default_processes(encoder, frames to do)` with the config's own frames, else 1.
     """
     root = Path(root or cfg.data.root)
     splits = list(splits or (cfg.data.train_split, *cfg.data.valid_splits))
     if workers < 1:
         raise FeatureError(f"workers={workers}: expected at least 1")
+    if processes is not None and processes < 1:
+        raise FeatureError(f"processes={processes}: expected at least 1")
+    if processes is not None and processes > 1 and (frame_source is not None or raw_images):
+        raise FeatureError("processes > 1 make the config's own frames (no frame_source, no raw_images)")
+    own_frames = frame_source is None and not raw_images
+    given = encoder is not None
     if encoder is None:
         encoder = raw_images_encoder(cfg) if raw_images else config_encoder(cfg, progress=progress)
-    with_instances = getattr(encoder, "needs_instances", False)
-    with_depth = getattr(encoder, "needs_depth", False)
-    if raw_images and (frame_source is not None or with_instances):
+    if raw_images and (frame_source is not None or getattr(encoder, "needs_instances", False)):
         raise FeatureError("raw_images=True reads the frames from raw_images/*.jpg (RGB only): no frame_source, "
                            "and an encoder of RGB frames (perception.mode=resnet)")
-    if frame_source is None and cfg.data.source == "alfred":
-        frame_source = _no_frames
-    if frame_source is None and not raw_images:
-        frame_source = config_frame_source(cfg, root)  # ALFRED-grounded: rendered on the rebuilt floor plans
-    source = frame_source or replay
+    source = frame_source or _config_source(cfg, root)
     pcfg = cfg.perception
     key = feature_key(encoder, pcfg)
     split_file = schema.resolve_splits_file(root, cfg.data.splits_file or None)
@@ -156,52 +167,118 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
             jobs.append((ref, todo, n, wanted))  # the trajectory is re-read when its turn comes (memory)
             total_frames += n * len(todo)
 
+    if processes is None:
+        processes = default_processes(encoder, total_frames) if own_frames and cfg.data.source != "alfred" else 1
+    if processes > 1 and given and feature_key(config_encoder(cfg, build=False, progress=False), pcfg) != key:
+        raise FeatureError(f"processes={processes} make the config's own encoder in each process, and the "
+                           "given encoder has another feature key: pass processes=1 to use it")
+
     def prepare(job):
-        ref, todo, n, _ = job
-        if raw_images:
-            raw = raw_image_frames(ref.dir, ref.load())
-        elif with_depth:  # only then: a frame source need not know of depth
-            raw = source(ref.load(), cfg.env.frame_size, depth=True)
-        else:
-            raw = source(ref.load(), cfg.env.frame_size)
-        frames = resize_frames(_frames_array(raw, str(ref.path), n), encoder.image_size)
-        variants = {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
-        if with_instances:  # the augmented colours with the frames' own instances
-            variants = {v: [Frame(rgb, f.instances, f.objects, f.depth) for rgb, f in zip(aug, raw)]
-                        for v, aug in variants.items()}
-        return variants
+        return _prepare(cfg, encoder, source, job, raw_images=raw_images)
 
     written = encoded = 0
     t0 = time.perf_counter()
     bar = progress_bar(total=total_frames, unit="frame", desc="raw-features" if raw_images else "features",
                        disable=not progress, smoothing=0.1)
-    with ThreadPoolExecutor(workers) as pool:
-        pending = deque(pool.submit(prepare, job) for job in jobs[:workers])
-        for i, (ref, todo, n, wanted) in enumerate(jobs):
-            future = pending.popleft()
-            if i + workers < len(jobs):
-                pending.append(pool.submit(prepare, jobs[i + workers]))
-            try:
-                variants = future.result()
-            except schema.DataError as e:  # FeatureError included
-                if not raw_images:
-                    raise
-                errors.append(str(e))
-                bar.update(n * len(todo))
-                continue
-            store = FeatureStore(ref.dir)
-            store.clean()
-            for v in todo:
-                store.write(v, encoder.encode(variants[v]), dtype=pcfg.feature_dtype, key=wanted or key)
-                written += 1
-                encoded += n
-                bar.update(n)
-            bar.set_postfix(fps=f"{bar.n / max(time.perf_counter() - t0, 1e-9):.1f}")
+
+    def done(n: int, files: int) -> None:
+        nonlocal written, encoded
+        written += files
+        encoded += n * files
+        bar.update(n * files)
+        bar.set_postfix(fps=f"{bar.n / max(time.perf_counter() - t0, 1e-9):.1f}")
+
+    if processes > 1 and len(jobs) > 1:
+        ctx = multiprocessing.get_context("spawn")  # JAX is not fork-safe
+        with ProcessPoolExecutor(min(processes, len(jobs)), mp_context=ctx, initializer=_init_process,
+                                 initargs=(cfg, str(root), key)) as pool:
+            for n, files in pool.map(_process_job, jobs, chunksize=4):
+                done(n, files)
+    else:
+        with ThreadPoolExecutor(workers) as pool:
+            pending = deque(pool.submit(prepare, job) for job in jobs[:workers])
+            for i, job in enumerate(jobs):
+                future = pending.popleft()
+                if i + workers < len(jobs):
+                    pending.append(pool.submit(prepare, jobs[i + workers]))
+                try:
+                    variants = future.result()
+                except schema.DataError as e:  # FeatureError included
+                    if not raw_images:
+                        raise
+                    errors.append(str(e))
+                    bar.update(job[2] * len(job[1]))
+                    continue
+                done(job[2], _write(encoder, job, variants, pcfg.feature_dtype, key))
     bar.close()
     seconds = time.perf_counter() - t0
     return {"root": str(root), "splits": splits, "key": key, "files_written": written, "files_cached": done_files,
-            "frames": encoded, "seconds": seconds,
+            "frames": encoded, "seconds": seconds, "processes": processes if len(jobs) > 1 else 1,
             "frames_per_s": encoded / seconds if encoded and seconds > 0 else 0.0, "errors": errors}
 
 
-__all__ = ["extract_features", "feature_key", "trajectory_key", "split_variants", "raw_images_encoder"]
+def default_processes(encoder, frames: int) -> int:
+    """One process per core (at most 8) for an encoder that runs on the host, else 1; at least
+    `FRAMES_PER_PROCESS` frames each (starting a process, its imports and its encoder, takes
+    about as long as a thousand semantic frames: 16 trajectories ran 2x slower in 2 processes,
+    64 ran 1.7x faster)."""
+    if not getattr(encoder, "runs_on_host", False):
+        return 1
+    return max(1, min(os.cpu_count() or 1, 8, frames // FRAMES_PER_PROCESS))
+
+
+def _config_source(cfg, root) -> Callable[..., list]:
+    """The config's frames: the simulator's replay; ALFRED-grounded: rendered on the rebuilt
+    floor plans; an ALFRED root has none to re-render."""
+    if cfg.data.source == "alfred":
+        return _no_frames
+    return config_frame_source(cfg, root) or replay
+
+
+def _prepare(cfg, encoder, source, job, *, raw_images: bool = False) -> dict:
+    """The frames of one job's trajectory, resized and augmented: {variant: frames}."""
+    ref, todo, n, _ = job
+    pcfg = cfg.perception
+    if raw_images:
+        raw = raw_image_frames(ref.dir, ref.load())
+    elif getattr(encoder, "needs_depth", False):  # only then: a frame source need not know of depth
+        raw = source(ref.load(), cfg.env.frame_size, depth=True)
+    else:
+        raw = source(ref.load(), cfg.env.frame_size)
+    frames = resize_frames(_frames_array(raw, str(ref.path), n), encoder.image_size)
+    variants = {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
+    if getattr(encoder, "needs_instances", False):  # the augmented colours with the frames' own instances
+        variants = {v: [Frame(rgb, f.instances, f.objects, f.depth) for rgb, f in zip(aug, raw)]
+                    for v, aug in variants.items()}
+    return variants
+
+
+def _write(encoder, job, variants: dict, dtype: str, key: str) -> int:
+    """Encode and store one job's variants; returns the number of files written."""
+    ref, todo, _, wanted = job
+    store = FeatureStore(ref.dir)
+    store.clean()
+    for v in todo:
+        store.write(v, encoder.encode(variants[v]), dtype=dtype, key=wanted or key)
+    return len(todo)
+
+
+_PROCESS: dict = {}  # in a feature process: the config, its encoder and its frame source
+
+
+def _init_process(cfg, root: str, key: str) -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # the processes share the cores between them
+    _PROCESS.update(cfg=cfg, key=key, encoder=config_encoder(cfg, build=False, progress=False),
+                    source=_config_source(cfg, root))
+
+
+def _process_job(job) -> tuple[int, int]:
+    p = _PROCESS
+    variants = _prepare(p["cfg"], p["encoder"], p["source"], job)
+    return job[2], _write(p["encoder"], job, variants, p["cfg"].perception.feature_dtype, p["key"])
+
+
+__all__ = ["extract_features", "default_processes", "feature_key", "trajectory_key", "split_variants",
+           "raw_images_encoder"]

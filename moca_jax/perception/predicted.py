@@ -30,7 +30,8 @@ def predicted_grid(rgb: np.ndarray, labels: np.ndarray, region_probs: np.ndarray
     # pixels of each region in each cell, then the cells' mean probabilities
     pairs = np.bincount(cell * n + (labels.ravel() - 1), minlength=grid * grid * n).reshape(grid * grid, n)
     pixels = pairs.sum(1, keepdims=True).astype(np.float64)
-    occupancy = np.sqrt(np.clip(pairs @ region_probs.astype(np.float64) / pixels, 0.0, 1.0))
+    # einsum, not `@`: a BLAS call this small costs less than the spinning of its idle threads
+    occupancy = np.sqrt(np.clip(np.einsum("cr,rk->ck", pairs, region_probs.astype(np.float64)) / pixels, 0.0, 1.0))
     colour = _cell_reduce(np.add, rgb.astype(np.float64), grid).reshape(grid * grid, 3) / pixels / 255.0
     return (np.concatenate([occupancy, colour], -1).reshape(grid, grid, -1) * scale).astype(np.float32)
 
@@ -42,6 +43,7 @@ class PredictedEncoder:
     threads over a trajectory's frames were measured no faster: 23.7 against 21.8 ms a frame.)"""
 
     needs_instances = False
+    runs_on_host = True  # NumPy and OpenCV: feature extraction runs one process per core
     needs_depth = False
     width = 0
 

@@ -100,6 +100,7 @@ class SemanticEncoder:
     those frames must carry the rendered depth."""
 
     needs_instances = True
+    runs_on_host = True  # NumPy and OpenCV: feature extraction runs one process per core
     width = 0
 
     def __init__(self, grid: int, scale: float, image_size: int, depth: bool = False):

@@ -69,3 +69,39 @@ def test_da_off_extracts_orig_only(tmp_path, tiny_cfg):
     extract_features(cfg, root, progress=False, encoder=random_encoder(32, width=4, batch_size=8),
                      frame_source=synthetic_source)
     assert {k[2] for k in _all(root)} == {"orig"}
+
+
+def test_processes_write_the_same_features(tmp_path):
+    """The semantic features run one process per core: the files are those of one process."""
+    import shutil
+    from pathlib import Path
+
+    import pytest
+
+    from moca_jax.config import load_config
+    from moca_jax.data.features import FeatureError
+    from moca_jax.env.generate import generate_dataset
+    from moca_jax.perception.semantic import SemanticEncoder
+
+    one = tmp_path / "one"
+    generate_dataset(one, {"train": 3, "valid_seen": 1, "valid_unseen": 1}, seed=0, frame_size=64, progress=False)
+    two = tmp_path / "two"
+    shutil.copytree(one, two)
+    tiny = str(Path(__file__).resolve().parents[2] / "configs" / "tiny.py")
+    cfg = load_config(tiny, ["perception.mode=semantic", "data.da=true", "data.feature_variants=orig,colorswap1",
+                             "env.frame_size=64"])
+    serial = extract_features(cfg, one, progress=False, processes=1)
+    parallel = extract_features(cfg, two, progress=False, processes=2)
+    assert serial["processes"] == 1 and parallel["processes"] == 2
+    assert serial["files_written"] == parallel["files_written"] == 3 * 2 + 1 + 1
+    a, b = _all(one), _all(two)
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    assert extract_features(cfg, two, progress=False)["files_written"] == 0  # and it resumes as ever
+
+    with pytest.raises(FeatureError, match="processes > 1"):
+        extract_features(cfg, two, progress=False, frame_source=synthetic_source, processes=2)
+    with pytest.raises(FeatureError, match="another feature key"):  # each process makes the config's own encoder
+        other = SemanticEncoder(5, 1.0, 64)
+        for f in two.rglob("features/*.npy"):
+            f.unlink()
+        extract_features(cfg, two, progress=False, encoder=other, processes=2)
