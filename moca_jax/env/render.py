@@ -31,7 +31,15 @@ import numpy as np
 
 from moca_jax.env import objects as cat
 from moca_jax.env.scene import CAMERA_HEIGHT, Scene, SceneObject
-from moca_jax.env.shapes import Builder, Parts, darker, make_parts
+from moca_jax.env.shapes import READS_WORLD, Builder, Parts, darker, make_parts
+
+# Compiled render nodes shared by every renderer of the process: a floor plan's furniture looks
+# the same in each of its trajectories, and compiling it again for each was about a third of a
+# replay's time. Keyed by the room's look and the object's state (`Renderer._key`); the types
+# whose look reads the world besides the object (`shapes.READS_WORLD`) stay in each renderer's
+# own cache, as before.
+_SHARED_NODES: dict = {}
+_SHARED_NODES_MAX = 10000  # about 7 KB each
 
 NEAR = 0.08  # near clipping plane (m)
 FAR = 30.0
@@ -93,6 +101,7 @@ class Renderer:
         self.f = (self.S / 2) / math.tan(math.radians(self.fov) / 2)
         self.c = (self.S - 1) / 2
         self.b = Builder(scene.appearance)
+        self._look = dataclasses.astuple(scene.appearance)  # what the shading reads besides the light
         self._cache: dict = {}
         self._room_light = None
         self._room: Parts | None = None
@@ -195,13 +204,17 @@ class Renderer:
     def _parts(self, o: SceneObject, iid: int, world) -> list[Parts]:
         """Render nodes for one object: [node] or [interior, exterior] for open containers."""
         key = self._key(o, (iid,))
-        hit = self._cache.get(key)
+        if o.object_type in READS_WORLD:
+            cache, limit = self._cache, 4000
+        else:
+            cache, limit, key = _SHARED_NODES, _SHARED_NODES_MAX, (self._look, *key)
+        hit = cache.get(key)
         if hit is not None:
             return hit
         nodes = [p.compile() for p in make_parts(self.b, o, iid, world)]
-        if len(self._cache) > 4000:
-            self._cache.clear()
-        self._cache[key] = nodes
+        if len(cache) > limit:
+            cache.clear()
+        cache[key] = nodes
         return nodes
 
     # -- drawing ----------------------------------------------------------------------------------

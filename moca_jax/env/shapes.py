@@ -778,6 +778,11 @@ BY_SHAPE: dict[str, Callable[[Builder, Parts, SceneObject], None]] = {
 }
 
 
+# The types whose look reads the world besides the object itself (a burner glows while any knob
+# is on): the renderer caches their nodes per renderer, the others' across renderers.
+READS_WORLD = frozenset({"StoveBurner"})
+
+
 def make_parts(b: Builder, o: SceneObject, iid: int, world) -> list[Parts]:
     """Render nodes for one object: [node], or [interior, exterior] for open containers."""
     t = o.object_type
@@ -795,5 +800,5 @@ def make_parts(b: Builder, o: SceneObject, iid: int, world) -> list[Parts]:
     return [p]
 
 
-__all__ = ["Parts", "Builder", "make_parts", "BY_TYPE", "BY_SHAPE", "shade", "split_box", "heights", "side_strips",
-           "darker", "lighter"]
+__all__ = ["Parts", "Builder", "make_parts", "READS_WORLD", "BY_TYPE", "BY_SHAPE", "shade", "split_box", "heights",
+           "side_strips", "darker", "lighter"]

@@ -227,3 +227,44 @@ def test_depth_follows_the_camera():
     assert ahead[S // 2, S // 2] == pytest.approx(centre - 0.25, rel=1e-5)
     down = env.step("LookDown_15")[0].depth
     assert down[-1, S // 2] < ahead[-1, S // 2] and down.min() >= 0.08 and down.max() <= 30.0
+
+
+def test_nodes_shared_across_renderers_change_no_frame():
+    """Renderers share compiled nodes across scenes and trajectories: frames rendered after other
+    scenes filled the cache (other floor plans, and this one's objects in another light) are a
+    cold cache's."""
+    import dataclasses
+
+    from moca_jax.env import render
+
+    def frames(scene):
+        env = Env(S)
+        env.reset_scene(scene)
+        seq = [env.observation()]
+        for a in ("RotateLeft_90", "MoveAhead_25", "LookDown_15", "RotateRight_90"):
+            seq.append(env.step(a)[0])
+        return [(o.rgb.tobytes(), o.instances.tobytes()) for o in seq]
+
+    def scenes():
+        kitchen = generate_scene(5, 1)
+        dim = dataclasses.replace(kitchen.appearance, ambient=kitchen.appearance.ambient * 0.5)
+        return [kitchen, dataclasses.replace(generate_scene(5, 1), appearance=dim), generate_scene(205, 1)]
+
+    render._SHARED_NODES.clear()
+    cold = []
+    for scene in scenes():
+        render._SHARED_NODES.clear()
+        cold.append(frames(scene))
+    assert cold[0] != cold[1]  # the light is seen
+    render._SHARED_NODES.clear()
+    for n in (5, 205, 305, 12):
+        _make_env(n, 4).observation()
+    assert [frames(scene) for scene in scenes()] == cold and render._SHARED_NODES
+
+
+def test_reads_world_names_every_shape_that_reads_the_world():
+    import inspect
+
+    from moca_jax.env.shapes import BY_TYPE, READS_WORLD
+
+    assert {t for t, fn in BY_TYPE.items() if "world." in inspect.getsource(fn)} == set(READS_WORLD)
