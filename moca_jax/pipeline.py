@@ -14,8 +14,10 @@
 
 With `data.source == 'alfred'` nothing is generated: a missing root or feature file is one
 `PipelineError` saying what to run (or, for the DA variants ALFRED does not ship, which switch
-to turn). Then every feature file's header is checked (frames, dtype, one per-frame shape), so a
-bad file stops training before its first step, listed with all the others. The result,
+to turn; a file `convert-feat` could not convert is named with why). Then every feature file's
+header is checked (frames, dtype, and the per-frame shape of the encoder that made them or, for
+ALFRED's own features, of the config's ResNet-18: `expected_feature_shape`), so a bad file stops
+training before its first step, listed with all the others. The result,
 `Prepared`, hands the loop its batches: the training order is a pure function of (seed, epoch),
 which makes resumed runs exact.
 """
@@ -153,13 +155,27 @@ def _examples(paths: Sequence[str], n: int = 3) -> str:
     return ", ".join(paths[:n]) + (f" (and {len(paths) - n} more)" if len(paths) > n else "")
 
 
+def _drop_hint(root: Path) -> str:
+    return (f"drop the trajectory: delete its folder, then write the split file of the trajectories left with "
+            f"`python -m moca_jax.data subset-splits --root {root}` (<root>/splits.json, which training reads first)")
+
+
 def _check_alfred_features(cfg: Config, root: Path, samples: Sequence[Any]) -> None:
     """Every feature file the samples need exists; else one error saying what to run, or which
-    switch to turn (ALFRED ships the original frames' features only: no DA variants)."""
+    switch to turn (ALFRED ships the original frames' features only: no DA variants), and, for
+    a file convert-feat could not convert, which source failed and why."""
+    from moca_jax.data.features import FeatureStore
+    from moca_jax.util import plural
+
     missing: dict[str, set[str]] = {}
+    failed: dict[str, str] = {}  # feature file -> why its conversion failed
     for x in samples:
         if not x.features.is_file():
             missing.setdefault(x.variant, set()).add(str(x.features))
+            if str(x.features) not in failed:
+                why = FeatureStore(x.traj_dir).failure(x.variant)
+                if why:
+                    failed[str(x.features)] = why
     if not missing:
         return
     convert = f"python -m moca_jax.perception convert-feat --root {root} --workers 4"
@@ -167,11 +183,19 @@ def _check_alfred_features(cfg: Config, root: Path, samples: Sequence[Any]) -> N
     raw = (f"python -m moca_jax.perception raw-features --root {root} --config <this config> "
            f"--set perception.encoder_weights={weights}")
     parts = []
-    orig = sorted(missing.pop("orig", ()))
+    if failed:
+        example = sorted(failed)[0]
+        parts.append(f"convert-feat could not make {plural(len(failed), 'feature file')}: "
+                     f"{'e.g. ' if len(failed) > 1 else ''}{example}, because {failed[example]}; converting again "
+                     f"fails the same way: replace the feat_conv file, or {_drop_hint(root)}")
+    orig = sorted(f for f in missing.pop("orig", ()) if f not in failed)
     if orig:
-        parts.append(f"{len(orig)} trajectories have no features/orig.npy, e.g. {_examples(orig, 1)}: convert "
-                     f"ALFRED's feat_conv.pt of every trajectory with `{convert}` (resumable; each file's T+1 "
-                     f"frames are picked from its layout), or encode the full release's raw images with `{raw}`")
+        parts.append(f"no features/orig.npy for {plural(len(orig), 'trajectory', 'trajectories')}, e.g. "
+                     f"{_examples(orig, 1)}: convert ALFRED's feat_conv.pt of every trajectory with `{convert}` "
+                     f"(resumable; each file's T+1 frames are picked from its layout), or encode the full "
+                     f"release's raw images with `{raw}`")
+    missing = {v: {f for f in files if f not in failed} for v, files in missing.items()}
+    missing = {v: files for v, files in missing.items() if files}
     if missing:
         variants = sorted(missing)
         files = sorted(f for v in variants for f in missing[v])
@@ -188,20 +212,53 @@ def _check_alfred_features(cfg: Config, root: Path, samples: Sequence[Any]) -> N
     raise PipelineError("; ".join(parts))
 
 
-def check_feature_headers(samples: Sequence[Any], *, limit: int = 20) -> None:
-    """Every sample's feature file has the right header: T+1 frames, float16/float32, one
-    per-frame shape for all; all bad files in one `PipelineError` (read from the `.npy` headers:
-    milliseconds for thousands of files, so before the first step rather than mid-epoch)."""
-    from moca_jax.data.features import check_feature_files
+def expected_feature_shape(cfg: Config, encoder: Any = None) -> tuple[tuple[int, int, int] | None, str]:
+    """The per-frame (h, w, C) every feature file must have, and whose it is: the encoder's that
+    made them (the simulator's sources), or, for ALFRED's own features (`data.source='alfred'`),
+    the ResNet-18's of the config (perception.image_size, perception.encoder_width: 224 and 64
+    give ALFRED's 7 x 7 x 512). (None, ''): not known (an encoder without `feature_shape`)."""
+    if cfg.data.source == "alfred":
+        from moca_jax.perception.resnet import feature_channels, output_grid
 
-    problems = check_feature_files((x.features, x.length) for x in samples)
+        p = cfg.perception
+        g = output_grid(p.image_size)
+        return ((g, g, feature_channels(p.encoder_width)),
+                f"as this config's ResNet-18 makes them (perception.image_size={p.image_size}, "
+                f"perception.encoder_width={p.encoder_width}; ALFRED's are 7 x 7 x 512 at 224 and 64)")
+    shape = getattr(encoder, "feature_shape", None)
+    if shape is None:
+        return None, ""
+    return tuple(int(v) for v in shape), f"as the encoder of perception.mode={cfg.perception.mode!r} makes them"
+
+
+def check_feature_headers(samples: Sequence[Any], *, limit: int = 20, grid: tuple[int, int, int] | None = None,
+                          grid_source: str = "", hint: str = "") -> None:
+    """Every sample's feature file has the right header: T+1 frames, float16/float32, one
+    per-frame shape for all (`grid`, `grid_source` saying whose, e.g. `expected_feature_shape`;
+    default: the most common one); all bad files in one `PipelineError` that ends with `hint`
+    (what to do; default: the commands that rebuild features), read from the `.npy` headers:
+    milliseconds for thousands of files, so before the first step rather than mid-epoch."""
+    from moca_jax.data.features import check_feature_files
+    from moca_jax.util import plural
+
+    problems = check_feature_files(((x.features, x.length) for x in samples), grid=grid, grid_source=grid_source)
     if problems:
         shown = "\n  ".join(problems[:limit])
         more = f"\n  ... and {len(problems) - limit} more" if len(problems) > limit else ""
-        raise PipelineError(f"{len(problems)} feature file(s) cannot be used:\n  {shown}{more}\n"
-                            "Rebuild them: simulator data with `python -m moca_jax.perception features "
-                            "--config C`; ALFRED's with `python -m moca_jax.perception convert-feat --root "
-                            "ROOT --force`.")
+        hint = hint or ("Rebuild them: simulator data with `python -m moca_jax.perception features --config C`; "
+                        "ALFRED's with `python -m moca_jax.perception convert-feat --root ROOT`.")
+        raise PipelineError(f"{plural(len(problems), 'feature file')} cannot be used:\n  {shown}{more}\n{hint}")
+
+
+def _feature_hint(cfg: Config, root: Path) -> str:
+    """What to do about bad feature files, by where they come from."""
+    if cfg.data.source != "alfred":
+        return (f"Rebuild them with `python -m moca_jax.perception features --config <this config> --set "
+                f"data.root={root}` (a rerun rebuilds what is stale).")
+    return (f"`python -m moca_jax.perception convert-feat --root {root}` converts again every file that differs "
+            f"from what its feat_conv file gives (cut, cast, transposed). A per-frame shape other than the "
+            f"expected one comes from another encoder: set perception.image_size / perception.encoder_width "
+            f"to what made the features, or {_drop_hint(root)}.")
 
 
 def prepare(cfg: Config, progress: bool = True) -> Prepared:
@@ -253,11 +310,14 @@ def prepare(cfg: Config, progress: bool = True) -> Prepared:
 
         stage("features", features)
     else:  # ALFRED's frames are not here to encode: the features must have been converted
+        enc = None
         _check_alfred_features(cfg, root, [*train, *(x for v in valid.values() for x in v)])
     if not train:
         raise PipelineError(f"{root / d.train_split}: the training split has no annotations")
     t0 = time.perf_counter()
-    check_feature_headers([*train, *(x for v in valid.values() for x in v)])
+    grid, grid_source = expected_feature_shape(cfg, enc)
+    check_feature_headers([*train, *(x for v in valid.values() for x in v)], grid=grid, grid_source=grid_source,
+                          hint=_feature_hint(cfg, root))
     timings["feature check"] = time.perf_counter() - t0
     vocab_path = root / VOCAB_FILE  # written by preprocessing
     if not vocab_path.is_file():
@@ -267,4 +327,4 @@ def prepare(cfg: Config, progress: bool = True) -> Prepared:
                     seed=cfg.train.seed, timings=timings, length_grouping=cfg.data.length_grouping)
 
 
-__all__ = ["PipelineError", "Prepared", "prepare", "check_feature_headers"]
+__all__ = ["PipelineError", "Prepared", "prepare", "check_feature_headers", "expected_feature_shape"]

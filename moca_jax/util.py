@@ -7,9 +7,12 @@ the data, perception, training, evaluation, the sweeps and the benchmarks all sh
   a temporary name beside it, then renamed: a reader never sees half a file, and a crash leaves
   at most a `<name>.tmp<pid>...` file that the next write ignores); `write_text`, `write_bytes`
   and `write_json` are built on it.
-- `format_table(rows)`: a Markdown-style table of dict rows (benchmarks, reports, sweeps).
+- `format_table(rows)`: a Markdown-style table of dict rows (benchmarks, reports, sweeps);
+  `plural(n, word)`: "1 trajectory", "2 trajectories" in messages.
 - `progress_bar(...)`: tqdm, live in a terminal; where stderr is not one (CI, a log file, a
   sweep's worker), at most one plain line every `LOG_INTERVAL_S` seconds, and the final state.
+- `exit_with_parent()`: called in a worker process (a pool's initializer), ends it as soon as its
+  parent dies, so a parent killed with SIGKILL leaves no worker behind.
 """
 
 from __future__ import annotations
@@ -99,6 +102,12 @@ def _fmt(value) -> str:
     if isinstance(value, int) and not isinstance(value, bool):
         return f"{value:,}"
     return str(value)
+
+
+def plural(n: int, word: str, words: str | None = None) -> str:
+    """`n` and the noun that goes with it: plural(1, "trajectory", "trajectories") is "1
+    trajectory", plural(2, "file") "2 files" (default plural: `word` + "s")."""
+    return f"{n} {word if n == 1 else words or word + 's'}"
 
 
 def format_table(rows: list[dict]) -> str:
@@ -196,5 +205,32 @@ def progress_bar(iterable=None, **kwargs) -> tqdm:
     return _LogBar(iterable, file=_Lines(stream), **kwargs)
 
 
+# ----------------------------------------------------------------------------------------------
+# worker processes
+
+
+def exit_with_parent() -> None:
+    """End this process as soon as its parent dies (call it in a worker's initializer).
+
+    A pool's workers wait on a queue whose other end their parent holds, and a parent killed with
+    SIGKILL never closes it: they would wait forever (and with them multiprocessing's resource
+    tracker, which lives while any of them does). A daemon thread waits on the parent's sentinel
+    (`multiprocessing.parent_process()`, readable once the parent is gone) and exits at once.
+    Outside a multiprocessing child (the main process) it does nothing."""
+    import multiprocessing
+    import threading
+    from multiprocessing.connection import wait
+
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        wait([parent.sentinel])
+        os._exit(1)  # no cleanup to wait for: the parent that would collect the results is gone
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 __all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "copy_file", "file_digest", "format_table",
-           "progress_bar", "LOG_INTERVAL_S"]
+           "plural", "progress_bar", "exit_with_parent", "LOG_INTERVAL_S"]

@@ -14,10 +14,13 @@ files `(5, N, 512, 7, 7)`, of which view 2 is the egocentric one) is read where 
 importable. Its rows come in two layouts that `feat_conv_rows` tells apart by their count:
 json_feat_2.1.0's T+1 (one per low action, then the stop frame) and the full release's one per
 image of `traj_data['images']` (+10 copies of the last frame), of which ALFRED's loader keeps
-the first image of each low action, then the last row. Any other count is refused.
+the first image of each low action, then the last row. Any other count is refused, and so is
+a per-frame shape other than the encoder's (`FEAT_CONV_SHAPE`, 512 x 7 x 7).
 `python -m moca_jax.perception convert-feat --root DIR` converts every trajectory of a root
 (`convert_root`: worker processes, resumable, atomic); it keeps the files that `raw-features`
 made from the full release's raw images (keyed `RAW_IMAGES_KEY`), which use the same layout rule.
+A file it cannot convert leaves no feature file behind and its reason in `features/errors.json`
+(`FeatureStore.failure`), where training finds it.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from moca_jax.util import atomic_path, write_json
 
 DTYPES = ("float16", "float32")
 INDEX = "index.json"
+FAILURES = "errors.json"  # why convert-feat could not convert a variant: {variant: {source, size, mtime_ns, error}}
 
 
 class FeatureError(DataError):
@@ -81,6 +85,43 @@ class FeatureStore:
 
     def variants(self) -> list[str]:
         return sorted(p.stem for p in self.dir.glob("*.npy") if ".tmp" not in p.name)
+
+    def record_failure(self, variant: str, source: Path, error: str) -> None:
+        """`source` could not be converted into `variant`: no file of an earlier conversion stays
+        (training would take it for the current one), and `error` is kept for `failure`."""
+        index = self._index()
+        if (index.get(variant) or "").startswith(FEAT_CONV_KEY):
+            self.path(variant).unlink(missing_ok=True)
+            index.pop(variant)
+            write_json(self.dir / INDEX, index, indent=1)
+        st = source.stat()
+        failures = self._failures()
+        failures[variant] = {"source": source.name, "size": st.st_size, "mtime_ns": st.st_mtime_ns, "error": error}
+        write_json(self.dir / FAILURES, failures, indent=1)
+
+    def clear_failure(self, variant: str) -> None:
+        failures = self._failures()
+        if failures.pop(variant, None) is not None:
+            write_json(self.dir / FAILURES, failures, indent=1)
+
+    def failure(self, variant: str) -> str | None:
+        """Why the last conversion of `variant` failed, while its source is the file it failed on
+        (None: it did not fail, or its source changed since and is not converted yet)."""
+        rec = self._failures().get(variant)
+        if not isinstance(rec, dict):
+            return None
+        try:
+            st = (self.traj_dir / rec["source"]).stat()
+        except (OSError, KeyError, TypeError):
+            return None
+        return rec.get("error") if (st.st_size, st.st_mtime_ns) == (rec.get("size"), rec.get("mtime_ns")) else None
+
+    def _failures(self) -> dict:
+        try:
+            failures = json.loads((self.dir / FAILURES).read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return {}
+        return failures if isinstance(failures, dict) else {}
 
     def clean(self) -> int:
         """Remove temporary files a crashed writer left behind; returns how many."""
@@ -168,11 +209,12 @@ def read_header(path: str | os.PathLike) -> tuple[tuple[int, ...], np.dtype]:
 
 
 def check_feature_files(files: Iterable[tuple[str | os.PathLike, int]], *,
-                        grid: tuple[int, int, int] | None = None) -> list[str]:
+                        grid: tuple[int, int, int] | None = None, grid_source: str = "") -> list[str]:
     """Every problem of the feature files `(path, length)` (length = T+1), from their headers:
     missing, unreadable, not `(length, h, w, C)`, a dtype other than float16/float32, or a
-    per-frame shape other than `grid` (default: the most common one among the files, since
-    every batch, and the model, needs one shape). One message per bad file, naming it."""
+    per-frame shape other than `grid` (`grid_source` says whose it is, e.g. "as this config's
+    ResNet-18 makes them"; default: the most common one among the files, since every batch, and
+    the model, needs one shape). One message per bad file, naming it."""
     problems: list[str] = []
     good: dict[Path, tuple[tuple[int, ...], int]] = {}
     seen: set[tuple[Path, int]] = set()
@@ -198,6 +240,7 @@ def check_feature_files(files: Iterable[tuple[str | os.PathLike, int]], *,
         else:
             good[path] = (shape, length)
     if grid is None and good:
+        grid_source = "like the other feature files"
         counts: dict[tuple[int, ...], int] = {}
         for shape, _ in good.values():
             counts[shape[1:]] = counts.get(shape[1:], 0) + 1
@@ -206,8 +249,8 @@ def check_feature_files(files: Iterable[tuple[str | os.PathLike, int]], *,
         if tuple(shape[1:]) != tuple(grid):
             hint = (" (channels-first? convert ALFRED's feat_conv.pt with `python -m moca_jax.perception "
                     "convert-feat`)") if shape[1] == grid[2] and tuple(shape[2:]) == tuple(grid[:2]) else ""
-            problems.append(f"{path}: shape {shape}, expected ({length}, {', '.join(map(str, grid))}) like "
-                            f"the other feature files{hint}")
+            problems.append(f"{path}: shape {shape}, expected ({length}, {', '.join(map(str, grid))})"
+                            f"{' ' + grid_source if grid_source else ''}{hint}")
     return problems
 
 
@@ -217,6 +260,10 @@ def check_feature_files(files: Iterable[tuple[str | os.PathLike, int]], *,
 # ALFRED's FAQ: the full release's feat_conv.pt has one row per entry of traj_data['images'],
 # then 10 copies of the last frame.
 FULL_RELEASE_EXTRA_ROWS = 10
+
+# ALFRED's features per frame, (C, h, w): torchvision's ImageNet ResNet-18 on 224 x 224 frames, what
+# the project's encoder makes (perception.image_size=224, encoder_width=64) and MOCA trains on.
+FEAT_CONV_SHAPE = (512, 7, 7)
 
 LAYOUTS = {
     "json_feat": "one row per low action, then the stop frame (json_feat_2.1.0, ALFRED's Modeling Quickstart)",
@@ -314,9 +361,16 @@ def read_feat_conv(path: str | os.PathLike, *, view: int = 2) -> np.ndarray:
 
 
 def select_feat_conv(arr_NCHW: np.ndarray, n_frames: int, images: Sequence[dict] | None = None, *,
-                     panoramic: bool = False, where: str = "feature file") -> tuple[np.ndarray, str]:
+                     panoramic: bool = False, where: str = "feature file",
+                     frame_shape: tuple[int, int, int] | None = FEAT_CONV_SHAPE) -> tuple[np.ndarray, str]:
     """The trajectory's `(T+1, h, w, C)` float32 frames of a stored `(N, C, h, w)` tensor, and its
-    layout (`feat_conv_rows`)."""
+    layout (`feat_conv_rows`); a frame of other than `frame_shape` (C, h, w) is a FeatureError."""
+    got = tuple(int(v) for v in np.shape(arr_NCHW)[1:])
+    if frame_shape is not None and got != tuple(frame_shape):
+        c, h, w = frame_shape
+        raise FeatureError(f"{where}: {' x '.join(map(str, got))} (C x h x w) per frame, expected {c} x {h} x {w}"
+                           + (" (ALFRED's ResNet-18 features of 224 x 224 frames, what the encoder makes and "
+                              "training expects)" if tuple(frame_shape) == FEAT_CONV_SHAPE else ""))
     idx, layout = feat_conv_rows(len(arr_NCHW), n_frames, images, panoramic=panoramic, where=where)
     out = np.asarray(arr_NCHW)[idx]
     return np.ascontiguousarray(np.transpose(out, (0, 2, 3, 1)), dtype=np.float32), layout
@@ -334,11 +388,12 @@ def _trajectory_frames(traj: dict, where: str) -> tuple[int, list[dict] | None]:
 
 def convert_feat_conv(src: str | os.PathLike, out: str | os.PathLike, *, length: int | None = None,
                       traj: str | os.PathLike | dict | None = None, dtype: str = "float16",
-                      view: int = 2) -> Path:
+                      view: int = 2, frame_shape: tuple[int, int, int] | None = FEAT_CONV_SHAPE) -> Path:
     """Convert one `feat_conv.pt` into the project's `(T+1, h, w, C)` `.npy`, picking the rows
     of its layout (`feat_conv_rows`). The frame count comes from the trajectory (`traj`: its
     traj_data.json or the dict; default: the traj_data.json beside `src`), else from `length`
-    (= T+1), which then only accepts a file of exactly that many rows (or a panoramic one)."""
+    (= T+1), which then only accepts a file of exactly that many rows (or a panoramic one).
+    Each frame must be `frame_shape` (C, h, w; None: any)."""
     src, out = Path(src), Path(out)
     if dtype not in DTYPES:
         raise FeatureError(f"feature dtype {dtype!r}: expected one of {', '.join(DTYPES)}")
@@ -362,7 +417,7 @@ def convert_feat_conv(src: str | os.PathLike, out: str | os.PathLike, *, length:
         raise FeatureError(f"{src}: the frame count is unknown: put it beside its traj_data.json, pass the "
                            "trajectory (--traj), or give --length T+1 (= len(low_actions) + 1)")
     arr, panoramic = read_feat_conv_raw(src, view=view)
-    frames, _ = select_feat_conv(arr, n, images, panoramic=panoramic, where=str(src))
+    frames, _ = select_feat_conv(arr, n, images, panoramic=panoramic, where=str(src), frame_shape=frame_shape)
     _save_npy(out, frames.astype(dtype))
     return out
 
@@ -398,38 +453,47 @@ def feat_conv_sources(traj_dir: str | os.PathLike) -> dict[str, Path]:
 # The index key prefix of files made from ALFRED's raw images (perception's raw-features), which
 # convert-feat keeps (--force replaces them): every variant of a trajectory stays from one encoder.
 RAW_IMAGES_KEY = "raw_images:"
+FEAT_CONV_KEY = "feat_conv:"  # the index key prefix of what convert-feat made
 
 
 def _source_key(src: Path, dtype: str, view: int) -> str:
     st = src.stat()
     text = json.dumps({"src": src.name, "size": st.st_size, "mtime_ns": st.st_mtime_ns, "dtype": dtype,
                        "view": view, "rows": "feat_conv_rows.v1"}, sort_keys=True)
-    return "feat_conv:" + hashlib.sha256(text.encode()).hexdigest()[:12]
+    return FEAT_CONV_KEY + hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def _looks_converted(path: Path, n_frames: int, dtype: str) -> bool:
-    """The file is whole and of the shape and dtype conversion writes: (T+1, h, h, C), C >= h
-    (channels last), so a file changed since (cut, cast, transposed) is converted again."""
+def _looks_converted(path: Path, n_frames: int, dtype: str, frame_shape: tuple[int, int, int] | None) -> bool:
+    """The file is whole and of the shape and dtype conversion writes: (T+1, h, w, C) of
+    `frame_shape` (None: (T+1, h, h, C), C >= h, channels last), so a file changed since (cut,
+    cast, transposed) or made before its shape was checked is converted again."""
     try:
         shape, got = read_header(path)
     except Exception:  # noqa: BLE001
         return False
+    if frame_shape is not None:
+        c, h, w = frame_shape
+        return shape == (n_frames, h, w, c) and got.name == dtype
     return (len(shape) == 4 and shape[0] == n_frames and shape[1] == shape[2] and shape[3] >= shape[1]
             and got.name == dtype)
 
 
 def convert_trajectory(traj_dir: str | os.PathLike, *, dtype: str = "float16", view: int = 2,
-                       force: bool = False) -> dict:
+                       force: bool = False, frame_shape: tuple[int, int, int] | None = FEAT_CONV_SHAPE) -> dict:
     """Convert the `feat_conv*` files of one ALFRED trajectory folder into its `FeatureStore`
     (`features/<variant>.npy`, keyed by the source file in `features/index.json`, so a rerun
-    skips what is done and redoes what changed). Errors are returned, not raised."""
+    skips what is done and redoes what changed). Errors are returned, not raised: a source that
+    fails leaves no feature file and its reason (`FeatureStore.failure`); `unreadable` says the
+    trajectory's own traj_data.json could not be read (nothing of it was converted)."""
     traj_dir = Path(traj_dir)
-    res: dict = {"traj": str(traj_dir), "written": [], "cached": [], "layouts": {}, "errors": [], "no_plan": False}
+    res: dict = {"traj": str(traj_dir), "written": [], "cached": [], "layouts": {}, "errors": [], "no_plan": False,
+                 "unreadable": False}
     traj_path = traj_dir / "traj_data.json"
     try:
         traj = json.loads(traj_path.read_text())
     except (OSError, json.JSONDecodeError) as e:
         res["errors"].append(f"{traj_path}: not a readable traj_data.json ({type(e).__name__}: {e})")
+        res["unreadable"] = True
         return res
     if not isinstance(traj, dict) or not isinstance(traj.get("plan"), dict):
         res["no_plan"] = True  # a test split: no expert actions to align, nothing trains on it
@@ -438,6 +502,7 @@ def convert_trajectory(traj_dir: str | os.PathLike, *, dtype: str = "float16", v
         n, images = _trajectory_frames(traj, str(traj_path))
     except FeatureError as e:
         res["errors"].append(str(e))
+        res["unreadable"] = True
         return res
     store = FeatureStore(traj_dir)
     if store.dir.is_dir():
@@ -445,26 +510,35 @@ def convert_trajectory(traj_dir: str | os.PathLike, *, dtype: str = "float16", v
     for variant, src in feat_conv_sources(traj_dir).items():
         try:
             key = _source_key(src, dtype, view)
-            if not force and store.has(variant, key) and _looks_converted(store.path(variant), n, dtype):
+            if not force and store.has(variant, key) and _looks_converted(store.path(variant), n, dtype, frame_shape):
                 res["cached"].append(variant)
                 continue
             if not force and store.path(variant).is_file() and (store.key(variant) or "").startswith(RAW_IMAGES_KEY):
                 res["cached"].append(variant)  # made from the raw images: kept, not mixed with feat_conv's
                 continue
             arr, panoramic = read_feat_conv_raw(src, view=view)
-            frames, layout = select_feat_conv(arr, n, images, panoramic=panoramic, where=str(src))
+            frames, layout = select_feat_conv(arr, n, images, panoramic=panoramic, where=str(src),
+                                              frame_shape=frame_shape)
             store.write(variant, frames, dtype=dtype, key=key)
+            store.clear_failure(variant)
             res["written"].append(variant)
             res["layouts"][layout] = res["layouts"].get(layout, 0) + 1
-        except FeatureError as e:
-            res["errors"].append(str(e))
         except Exception as e:  # noqa: BLE001  (one bad file must not stop a whole root)
-            res["errors"].append(f"{src}: {type(e).__name__}: {e}")
+            error = str(e) if isinstance(e, FeatureError) else f"{src}: {type(e).__name__}: {e}"
+            res["errors"].append(error)
+            try:
+                store.record_failure(variant, src, error)
+            except OSError:
+                pass  # a read-only root: the summary still names the file
     return res
 
 
 def _init_convert_worker(need_torch: bool) -> None:
-    """Each worker process imports PyTorch once, at its start."""
+    """Each worker process ends with its parent (`exit_with_parent`: a convert-feat killed with
+    SIGKILL leaves no worker waiting) and imports PyTorch once, at its start."""
+    from moca_jax.util import exit_with_parent
+
+    exit_with_parent()
     if need_torch:
         import torch  # noqa: F401
 
@@ -472,16 +546,19 @@ def _init_convert_worker(need_torch: bool) -> None:
 
 
 def _convert_job(args: tuple) -> dict:
-    traj_dir, dtype, view, force = args
-    return convert_trajectory(traj_dir, dtype=dtype, view=view, force=force)
+    traj_dir, dtype, view, force, frame_shape = args
+    return convert_trajectory(traj_dir, dtype=dtype, view=view, force=force, frame_shape=frame_shape)
 
 
 def convert_root(root: str | os.PathLike, *, workers: int = 1, dtype: str = "float16", view: int = 2,
-                 force: bool = False, progress: bool = True) -> dict:
+                 force: bool = False, progress: bool = True,
+                 frame_shape: tuple[int, int, int] | None = FEAT_CONV_SHAPE) -> dict:
     """`convert_trajectory` for every `<root>/<split>/<task>/<trial>/` with a traj_data.json,
-    in `workers` processes (each imports PyTorch once); resumable (done files are skipped),
-    atomic (a file gets its name only when complete). Returns a summary; `errors` lists every
-    file that could not be converted (the others are converted all the same)."""
+    in `workers` processes (each imports PyTorch once, and ends with its parent); resumable
+    (done files are skipped), atomic (a file gets its name only when complete). Returns a
+    summary; `errors` lists every problem (the others are converted all the same): those of
+    `failed_files` feature files that could not be converted and of `failed_trajectories`
+    trajectories whose traj_data.json could not be read."""
     import time
 
     from moca_jax.util import progress_bar
@@ -511,7 +588,8 @@ def convert_root(root: str | os.PathLike, *, workers: int = 1, dtype: str = "flo
                                "(the CPU build is enough), then rerun (what was converted is kept)")
     results: list[dict] = []
     bar = progress_bar(total=len(jobs), unit="traj", desc="convert-feat", disable=not progress)
-    args = [(str(t), dtype, view, force) for t in jobs]
+    frame_shape = None if frame_shape is None else tuple(int(v) for v in frame_shape)
+    args = [(str(t), dtype, view, force, frame_shape) for t in jobs]
     if workers == 1 or len(jobs) <= 1:
         _init_convert_worker(need_torch)
         for a in args:
@@ -534,14 +612,16 @@ def convert_root(root: str | os.PathLike, *, workers: int = 1, dtype: str = "flo
         for k, v in r["layouts"].items():
             layouts[k] = layouts.get(k, 0) + v
     errors = sorted(e for r in results for e in r["errors"])
+    unreadable = sum(r["unreadable"] for r in results)
     return {"root": str(root), "trajectories": len(trajs), "converted": sum(len(r["written"]) for r in results),
             "cached": sum(len(r["cached"]) for r in results), "layouts": layouts,
             "no_feat_conv": len(no_source), "no_feat_conv_examples": [str(t) for t in no_source[:3]],
-            "no_plan": sum(r["no_plan"] for r in results), "errors": errors, "workers": workers,
+            "no_plan": sum(r["no_plan"] for r in results), "errors": errors,
+            "failed_files": len(errors) - unreadable, "failed_trajectories": unreadable, "workers": workers,
             "seconds": seconds, "seconds_per_trajectory": seconds / max(len(jobs), 1)}
 
 
 __all__ = ["FeatureStore", "FeatureError", "check_features", "read_header", "check_feature_files",
            "LAYOUTS", "FULL_RELEASE_EXTRA_ROWS", "feat_conv_rows", "read_feat_conv_raw", "read_feat_conv",
            "select_feat_conv", "convert_feat_conv", "feat_conv_sources", "convert_trajectory",
-           "convert_root", "DTYPES", "RAW_IMAGES_KEY"]
+           "convert_root", "DTYPES", "RAW_IMAGES_KEY", "FEAT_CONV_SHAPE"]

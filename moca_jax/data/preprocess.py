@@ -202,8 +202,7 @@ def preprocess_trajectory(ref: TrajRef, vocab: WordVocab, options: PPOptions = P
     try:
         raw = ref.path.read_bytes()
     except FileNotFoundError:
-        raise DataError(f"{ref.path}: trajectory file does not exist (listed in the split file as "
-                        f"{ref.split}: {ref.task!r})") from None
+        raise ref.missing() from None
     stamp = _stamp(vocab, options, hashlib.sha1(raw).hexdigest())
     records: dict[int, dict] = {}
     if not force:

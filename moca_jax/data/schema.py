@@ -312,10 +312,16 @@ class TrajRef:
     def path(self) -> Path:
         return self.dir / TRAJ_FILE
 
+    def missing(self) -> DataError:
+        """The error for a trajectory the split file lists and the root lacks (part of a release)."""
+        return DataError(f"{self.path}: trajectory file does not exist (listed in the split file as {self.split}: "
+                         f"{self.task!r}); for the part of a release under {self.root}, write the split file of "
+                         f"the trajectories present with `python -m moca_jax.data subset-splits --root "
+                         f"{self.root}` (<root>/splits.json, read before ALFRED's splits/oct21.json)")
+
     def load(self) -> dict:
         if not self.path.is_file():
-            raise DataError(f"{self.path}: trajectory file does not exist (listed in the split file as "
-                            f"{self.split}: {self.task!r})")
+            raise self.missing()
         traj = load_traj(self.path, test=True if is_test_split(self.split) else None)
         anns = traj["turk_annotations"]["anns"]
         for r in self.repeat_idxs:

@@ -12,7 +12,7 @@ from moca_jax import alfred_spec as spec
 from moca_jax.env.generate import SPLITS, generate_dataset, iter_split_trajs, replay_dataset
 from moca_jax.env.language import naming_table
 from moca_jax.env.show import write_episode
-from moca_jax.util import format_table, progress_bar, write_json
+from moca_jax.util import format_table, plural, progress_bar, write_json
 
 _EPILOG = """\
 Frames are not stored on disk: every trajectory is re-rendered deterministically from its
@@ -77,13 +77,18 @@ def _cmd_replay(args) -> int:
 
 
 def _cmd_alfred_scenes(args) -> int:
-    from moca_jax.env.grounded import build_scenes
+    from moca_jax.env.grounded import ALL_SPLITS, build_scenes, present_splits
 
     t0 = time.perf_counter()
+    splits = present_splits(args.root)
+    absent = [s for s in ALL_SPLITS if s not in splits]
+    print(f"reading {', '.join(splits)}" + (f" (no {', '.join(absent)} folder under {args.root}: the floor plans "
+                                            "come from the splits present)" if absent else ""))
     scenes = build_scenes(args.root, args.out, progress=not args.quiet)
     cells = sorted(int(s.navigable.sum()) for s in scenes.values())
-    print(f"{len(scenes)} floor plans rebuilt in {args.out} after {time.perf_counter() - t0:.1f} s "
-          f"(navigable cells: median {cells[len(cells) // 2] if cells else 0}); summary {args.out / 'index.json'}")
+    print(f"{plural(len(scenes), 'floor plan')} rebuilt in {args.out} from {', '.join(splits)} after "
+          f"{time.perf_counter() - t0:.1f} s (navigable cells: median {cells[len(cells) // 2] if cells else 0}); "
+          f"summary {args.out / 'index.json'}")
     return 0 if scenes else 1
 
 

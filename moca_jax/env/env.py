@@ -24,7 +24,7 @@ from moca_jax import alfred_spec
 from moca_jax.env.render import DEFAULT_FOV, Renderer
 from moca_jax.env.scene import grounded as gs
 from moca_jax.env.scene import (CAMERA_HEIGHT, GRID, HORIZONS, UNSEEN_SCENES, AgentPose, Scene, SceneError,
-                                agent_pose_from_alfred, check_pose_angles, footprint, scene_from_alfred)
+                                agent_pose_from_alfred, check_pose, footprint, scene_from_alfred)
 from moca_jax.env.tasks import Task, TaskError, goal_conditions_met, subgoal_satisfied
 from moca_jax.env.trajectory import rle_decode
 from moca_jax.env.world import VISIBILITY_DISTANCE, World
@@ -350,14 +350,14 @@ def _checked_pose(scene: Scene, pose: AgentPose, where: str) -> AgentPose:
     """`pose` snapped to the grid, as `reset` reads an init_action, or EnvError for a pose the
     agent cannot take (every action afterwards assumes ALFRED's yaws and horizons)."""
     try:
-        rot, hor = check_pose_angles(pose.rotation, pose.horizon, where)
+        pose = check_pose(pose.x, pose.z, pose.rotation, pose.horizon, where)
     except SceneError as e:
         raise EnvError(str(e)) from None
     i, j = pose.cell
     nav = scene.navigable
     if not (0 <= i < nav.shape[0] and 0 <= j < nav.shape[1] and nav[i, j]):
         raise EnvError(f"{where}: cell {pose.cell} is not navigable")
-    return AgentPose(i * GRID, j * GRID, rot, hor)
+    return pose
 
 
 class ReplayError(RuntimeError):

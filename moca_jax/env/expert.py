@@ -523,7 +523,7 @@ class Expert:
         return [k for k in out if pred is None or pred(k)]
 
     def _has_room(self, k: str) -> bool:
-        return self.world.obj(k).cls.room(len(self.world.contents(k))) > 0
+        return self.world.room(k) > 0
 
     # -- the plans ---------------------------------------------------------------------------------
     def run(self) -> ExpertResult:

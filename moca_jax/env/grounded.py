@@ -35,11 +35,24 @@ def choose(alfred_root, split: str, n: int) -> list[Path]:
     return paths[:n] if n > 0 else paths
 
 
+def present_splits(root) -> tuple[str, ...]:
+    """The splits of ALL_SPLITS whose folder `root` holds (part of a release may hold only some);
+    FileNotFoundError for a root that holds none."""
+    root = Path(root)
+    present = tuple(s for s in ALL_SPLITS if (root / s).is_dir())
+    if not present:
+        raise FileNotFoundError(f"{root}: no split folder {', '.join(ALL_SPLITS)} (expected ALFRED's json_2.1.0 "
+                                f"layout <root>/<split>/<task>/<trial>/{gs.TRAJ_FILE})")
+    return present
+
+
 def build_scenes(root, out_dir=None, *, scene_nums=None, progress: bool = True) -> dict[int, "gs.Scene"]:
     """Every floor plan of `root` (train + valid_seen for the seen ones, valid_unseen alone for its
-    four) as a Scene; with `out_dir`, written as FloorPlan<n>.json plus index.json (a summary)."""
+    four) as a Scene, from the split folders `root` holds (`present_splits`); with `out_dir`,
+    written as FloorPlan<n>.json plus index.json (a summary, with the splits it read)."""
     wanted = None if scene_nums is None else set(int(n) for n in scene_nums)
-    splits = [s for s in ALL_SPLITS if wanted is None or any(s in gs.splits_for(n) for n in wanted)]
+    present = present_splits(root)
+    splits = [s for s in present if wanted is None or any(s in gs.splits_for(n) for n in wanted)]
     files = sum(1 for s in splits for _ in gs.iter_split_files(root, s))
     with progress_bar(total=files, desc="read trajectories", unit="traj", disable=not progress) as bar:
         evidence = gs.collect_evidence(root, splits, wanted, progress=bar)
@@ -55,20 +68,19 @@ def build_scenes(root, out_dir=None, *, scene_nums=None, progress: bool = True) 
         if out_dir is not None:
             write_json(gs.scene_file(out_dir, num), gs.scene_to_json(scene), indent=None)
     if out_dir is not None:
-        write_json(Path(out_dir) / "index.json", {"format": gs.FORMAT, "root": str(root), "floor_plans": index})
+        write_json(Path(out_dir) / "index.json", {"format": gs.FORMAT, "root": str(root), "splits": list(present),
+                                                  "floor_plans": index})
     return scenes
 
 
-def failure_category(error: str, env: Env | None = None, target: str | None = None) -> str:
+def failure_category(error: str) -> str:
     """A named failure category of a step's error string (for the replay's table)."""
     e = error or ""
     if "out of reach" in e:
         return "out of reach"
+    if "is full" in e:
+        return "receptacle full"
     if "no valid positions" in e:
-        if env is not None and target in env.world.objects:
-            r = env.world.objects[target]
-            if r.cls.room(len(env.world.contents(target))) <= 0:
-                return "receptacle full"
         return "no place fits on receptacle"
     if "has room for" in e:
         return "receptacle full (slices)"
@@ -137,7 +149,7 @@ def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "tra
                     ok, err = False, f"the mask selected {info.object_id}, not {target}"
         if not ok and not failure:
             failure = f"low_actions[{k}] {action} {target or ''}: {err}".strip()
-            category = _category(err, env, target)
+            category = _category(err)
     met, total = env.goal_conditions()
     success = met == total
     if not success and not category:
@@ -171,12 +183,12 @@ def _in_view(env: Env, target: str) -> bool:
     return bool(ok.any())
 
 
-def _category(err: str, env: Env, target: str | None) -> str:
+def _category(err: str) -> str:
     if err.startswith("target not in the rebuilt scene"):
         return "target not in scene"
     if err.startswith("the mask selected"):
         return "mask selects another object"
-    return failure_category(err, env, target)
+    return failure_category(err)
 
 
 def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None, progress: bool = True,

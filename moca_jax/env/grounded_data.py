@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Mapping
 
 from moca_jax.env.env import Env
-from moca_jax.env.grounded import ALL_SPLITS, build_scenes, choose, replay_trajectory
+from moca_jax.env.grounded import ALL_SPLITS, build_scenes, choose, present_splits, replay_trajectory
 from moca_jax.env.scene import grounded as gs
 from moca_jax.env.scene.data import SceneError
 from moca_jax.env.trajectory import SIMULATOR_VERSION, mask_args
@@ -89,16 +89,18 @@ def _check_request(alfred_root: Path, counts: Mapping[str, int]) -> None:
 
 
 def ensure_scenes(alfred_root: Path, folder: Path, needed, *, progress: bool = True) -> dict[int, tuple]:
-    """{n: (Scene, digest)} of the floor plans `needed`, built where missing or stale (another builder
-    or ALFRED folder) and kept in `folder`."""
+    """{n: (Scene, digest)} of the floor plans `needed`, built where missing or stale (another builder,
+    ALFRED folder or set of its split folders) and kept in `folder`."""
     index_path = folder / "index.json"
     key = builder_key()
     try:
         index = json.loads(index_path.read_text())
     except (FileNotFoundError, json.JSONDecodeError):
         index = {}
-    if index.get("format") != gs.FORMAT or index.get("builder") != key or index.get("root") != str(alfred_root):
-        index = {"format": gs.FORMAT, "builder": key, "root": str(alfred_root), "floor_plans": {}}
+    splits = list(present_splits(alfred_root))  # a split folder added since: more evidence, rebuilt
+    if index.get("format") != gs.FORMAT or index.get("builder") != key or index.get("root") != str(alfred_root) \
+            or index.get("splits") != splits:
+        index = {"format": gs.FORMAT, "builder": key, "root": str(alfred_root), "splits": splits, "floor_plans": {}}
     plans = index["floor_plans"]
     missing = sorted(n for n in needed if f"FloorPlan{n}" not in plans or not gs.scene_file(folder, n).is_file())
     if missing:

@@ -211,8 +211,8 @@ def _fits(scene, cls: str, recep_type: str) -> bool:
 
 
 def _room(scene, recep) -> float:
-    """How many more objects a receptacle takes by its capacity (inf when unlimited)."""
-    return recep.cls.room(sum(1 for o in scene.objects if o.parent == recep.object_id))
+    """How many more objects a receptacle takes by the scene's capacity rule (`Scene.room`)."""
+    return scene.room(recep, sum(1 for o in scene.objects if o.parent == recep.object_id))
 
 
 def _goal_started(scene, tcls: str, parent: str, mrecep: str = "") -> bool:

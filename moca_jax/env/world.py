@@ -124,6 +124,13 @@ class World:
         """THOR's receptacleObjectIds: the objects directly in or on this receptacle."""
         return [k for k, o in self.objects.items() if o.parent == object_id]
 
+    def room(self, object_id: str, n_contents: int | None = None) -> float:
+        """How many more objects this receptacle takes while it holds `n_contents` (default: what
+        it holds now): `Scene.room`, the catalogue's capacity in the procedural scenes and none
+        (inf) in the rebuilt floor plans, for every action alike."""
+        n = len(self.contents(object_id)) if n_contents is None else n_contents
+        return self.scene.room(self.objects[object_id], n)
+
     def parent_receptacles(self, object_id: str) -> list[str]:
         """THOR's parentReceptacles: the chain of receptacles holding this object, innermost first."""
         out, o = [], self.objects[object_id]
@@ -314,6 +321,9 @@ class World:
             return ActionResult(False, f"PutObject failed: {oid} is closed")
         if not self._can_hold(r, h.object_type):
             return ActionResult(False, f"PutObject failed: a {h.object_type} cannot be put in a {r.object_type}")
+        if self.room(oid) <= 0:
+            return ActionResult(False, f"PutObject failed: {oid} is full (a {r.object_type} holds at most "
+                                       f"{r.cls.capacity}: {', '.join(self.contents(oid))})")
         spot = self._spot_for(h, r)
         if spot is None:
             return ActionResult(False, f"PutObject failed: no valid positions to place {self.held} in {oid}")
@@ -335,10 +345,12 @@ class World:
         others = [self.objects[k] for k in self.contents(r.object_id)]
         others += [o for o in self.objects.values() if o.support == r.object_id]
         others += [p for p in pending if p.parent == r.object_id]
+        if self.room(r.object_id, len(others)) <= 0:
+            return None
         near = near or self._put_near(r)
         thor = self.scene.any_receptacle
         for size in (h.size, (h.size[2], h.size[1], h.size[0])):
-            spot = find_place(r, size, others, near=near, capacity=not thor)
+            spot = find_place(r, size, others, near=near, capacity=False)  # the capacity: self.room
             if spot is not None:
                 if size is not h.size:
                     h.size = size
@@ -426,10 +438,11 @@ class World:
         if self.held is None or self.objects[self.held].object_type not in cat.KNIVES:
             return ActionResult(False, "SliceObject failed: the agent must hold a Knife or ButterKnife")
         pieces = self._pieces(o)
-        # THOR leaves every piece where the object was, but a receptacle here holds at most its
-        # capacity (a Pan two things): the pieces it has no room for go next to it instead.
+        # THOR leaves every piece where the object was; where a receptacle has a capacity (a Pan
+        # two things in the procedural scenes, none in the rebuilt floor plans: `room`, as for
+        # PutObject) the pieces it has no room for go next to it instead.
         holder = self.objects.get(o.parent) if o.parent is not None else None
-        room = holder.cls.room(len(self.contents(holder.object_id)) - 1) if holder else math.inf  # once o is out
+        room = self.room(holder.object_id, len(self.contents(holder.object_id)) - 1) if holder else math.inf
         keep = int(min(len(pieces), max(room, 0)))
         for piece in pieces[keep:]:
             if not self._put_next_to(piece, holder, pieces):

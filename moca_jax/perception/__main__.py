@@ -76,6 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("features", help="extract encoder features (+ DA variants) for every trajectory")
     _add_config(p)
     p.add_argument("--splits", nargs="+", default=None, help="splits (default: data.train_split + data.valid_splits)")
+    p.add_argument("--processes", type=int, default=None,
+                   help="processes sharing the trajectories, for the semantic and predicted features (NumPy "
+                        "and OpenCV on the host); default: one per core, at most 8 (the ResNet: 1, its XLA "
+                        "threads take every core)")
 
     p = sub.add_parser("eval-masks", help="mean IoU / AP@0.5 / interaction-target hits of a mask generator")
     _add_config(p)
@@ -139,7 +143,10 @@ project's (T+1, 7, 7, 512) .npy, T = len(plan.low_actions), read from each traj_
 The rows' layout is told by their count: T+1 rows (json_feat_2.1.0, one per low action and the
 stop frame) are kept as they are; one row per image of traj_data['images'] (the full release,
 optionally with its 10 copies of the last frame) is reduced as ALFRED's loader does: the first
-image of each low action, then the last row. Any other count is refused, naming the file.""")
+image of each low action, then the last row. Any other count is refused, naming the file, and so is
+a frame of other than --frame-shape (default 512 x 7 x 7: ALFRED's ResNet-18 at 224 x 224, what the
+encoder makes and training expects). A file that cannot be converted leaves no feature file; its
+reason is kept (<traj>/features/errors.json) and training names it.""")
     p.add_argument("src", nargs="?", help="feat_conv*.pt (needs torch) or an .npy in the same (N, C, h, w) layout")
     p.add_argument("out", nargs="?", help="output .npy, e.g. <traj>/features/orig.npy")
     p.add_argument("--root", default=None, help="convert every trajectory under this root (ALFRED's json_feat_2.1.0)")
@@ -152,6 +159,9 @@ image of each low action, then the last row. Any other count is refused, naming 
                         "exactly LENGTH rows (or a panoramic one) is accepted")
     p.add_argument("--dtype", choices=("float16", "float32"), default="float16")
     p.add_argument("--view", type=int, default=2, help="view of a panoramic (5, N, C, h, w) file (2 = front)")
+    p.add_argument("--frame-shape", default="512,7,7", metavar="C,H,W",
+                   help="the (C, h, w) every frame must have (default %(default)s, ALFRED's; features of another "
+                        "encoder need a config whose perception.image_size / encoder_width make that shape)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser(
@@ -221,7 +231,7 @@ def _run(args) -> int:
     if args.command == "features":
         from moca_jax.perception.features import extract_features
 
-        _print(extract_features(cfg, cfg.data.root, args.splits, progress=progress))
+        _print(extract_features(cfg, cfg.data.root, args.splits, progress=progress, processes=args.processes))
         return 0
     if args.command == "raw-features":
         from moca_jax.perception.features import extract_features
@@ -279,25 +289,45 @@ def _run(args) -> int:
 
 def _convert_feat(args) -> int:
     from moca_jax.data.features import convert_feat_conv, convert_root
+    from moca_jax.util import plural
 
+    try:
+        frame_shape = tuple(int(v) for v in args.frame_shape.split(","))
+    except ValueError:
+        frame_shape = ()
+    if len(frame_shape) != 3 or min(frame_shape) <= 0:
+        raise ValueError(f"--frame-shape {args.frame_shape!r}: expected three positive integers C,H,W, e.g. 512,7,7")
     if args.root is None:
         if not (args.src and args.out):
             raise ValueError("convert-feat needs SRC OUT (one file) or --root DIR (every trajectory of a root)")
         print(convert_feat_conv(args.src, args.out, length=args.length, traj=args.traj, dtype=args.dtype,
-                                view=args.view))
+                                view=args.view, frame_shape=frame_shape))
         return 0
     if args.src or args.out or args.traj or args.length is not None:
         raise ValueError("convert-feat --root DIR takes no SRC, OUT, --traj or --length: each trajectory's "
                          "frame count comes from its traj_data.json")
     summary = convert_root(args.root, workers=args.workers, dtype=args.dtype, view=args.view, force=args.force,
-                           progress=not args.quiet)
+                           progress=not args.quiet, frame_shape=frame_shape)
     errors = summary.pop("errors")
     _print(summary)
     if summary["converted"] + summary["cached"] == 0 and not errors:
         print(f"error: no feat_conv*.pt under {args.root} (expected <split>/<task>/<trial>/feat_conv.pt, "
               "as in ALFRED's json_feat_2.1.0)", file=sys.stderr)
         return 2
-    return _report_errors(errors, "feature file(s) not converted")
+    if not errors:
+        return 0
+    shown = 20
+    for e in errors[:shown]:
+        print(f"error: {e}", file=sys.stderr)
+    what = [f"{plural(n, *words)} {why}" for n, words, why in (
+        (summary["failed_files"], ("feature file",), "not converted"),
+        (summary["failed_trajectories"], ("trajectory", "trajectories"), "with an unreadable traj_data.json"))
+        if n]
+    more = f" (the first {shown} above)" if len(errors) > shown else ""
+    print(f"error: {' and '.join(what)}{more}; the others were done. Converting again fails the same way: "
+          "replace those files, or drop a trajectory (delete its folder, then write the split file of the "
+          f"trajectories left with `python -m moca_jax.data subset-splits --root {args.root}`)", file=sys.stderr)
+    return 2
 
 
 def _report_errors(errors: list[str], what: str, shown: int = 20) -> int:

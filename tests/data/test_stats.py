@@ -93,8 +93,14 @@ def test_preprocess_cli_without_train_files_builds_the_vocab_from_the_split(tmp_
     assert "valid_seen: 1 annotations numericalised" in captured.out
     # The library entry point stays strict: a vocabulary from 'train' needs the train files.
     with pytest.raises(DataError, match=r"train/.*traj_data\.json: trajectory file does not exist "
-                                        r"\(listed in the split file as train: "):
+                                        r"\(listed in the split file as train: ") as e:
         pp.preprocess_root(root, None, ["valid_seen"], progress=False)
+    # ... and says how to train on the part that is there
+    assert f"write the split file of the trajectories present with `python -m moca_jax.data subset-splits " \
+           f"--root {root}`" in str(e.value)
+    assert main(["subset-splits", "--root", str(root)]) == 0
+    assert len(pp.preprocess_root(root, None, ["valid_seen"], progress=False, vocab_from="all")
+               .splits["valid_seen"]) == 1
 
 
 def test_the_simulators_output_is_read_unchanged(tmp_path):

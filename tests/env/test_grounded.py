@@ -4,14 +4,17 @@ fitting, then ALFRED's own files (../shared/alfred, skipped without the archive)
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
 
-from moca_jax.env import Env
+from moca_jax.env import Env, EnvError, World
+from moca_jax.env.__main__ import main as env_main
 from moca_jax.env.grounded import build_scenes, replay_trajectory
-from moca_jax.env.scene import GRID, SceneError, footprint
+from moca_jax.env.scene import GRID, AgentPose, SceneError, footprint, new_object
 from moca_jax.env.scene import grounded as gs
 
 
@@ -120,6 +123,46 @@ def test_a_pickup_from_a_basin_finds_the_basin_its_objectid_names():
     assert list(ev.fixtures) == [basin] and ev.fixtures[basin].holds == [(-2.3, 0.85, -1.5)]
 
 
+@pytest.mark.parametrize("others", [("PepperShaker",), ("PepperShaker", "Apple")])
+def test_in_a_rebuilt_floor_plan_neither_put_nor_slice_has_a_capacity(others):
+    # THOR's rules, one for both actions: PutObject fills a Pan past the catalogue's 2, and a
+    # Potato sliced in it leaves all 9 pieces where it was (the procedural rule: tests/env/test_world.py)
+    ev = gs.FloorPlanEvidence(1)
+    ev.add(_make_hand_traj())
+    floor = gs.build_floor_plan(ev)
+    counter = next(o for o in floor.objects if o.object_type == "CounterTop")
+    y = counter.box[4]
+    pan = new_object("Pan", 1.6, y, 2.4, parent=counter.object_id)
+    loose = [new_object(c, 2.2 + 0.25 * k, y, 2.3, parent=counter.object_id) for k, c in enumerate(("Potato", *others))]
+    knife = new_object("Knife", 2.2, y, 2.65, parent=counter.object_id)
+    w = World(dataclasses.replace(floor, objects=[*floor.objects, pan, *loose, knife]),
+              agent=AgentPose(2.5, 1.75, 0, 30))
+    assert w.room(pan.object_id) == math.inf
+    for o in loose:
+        assert w.apply("PickupObject", o.object_id).success
+        put = w.apply("PutObject", pan.object_id)
+        assert put.success, put.error
+    assert w.apply("PickupObject", knife.object_id).success
+    potato = loose[0].object_id
+    res = w.apply("SliceObject", potato)
+    assert res.success, res.error
+    pieces = [k for k, src in w.sliced_from.items() if src == potato]
+    assert len(pieces) == 9 and all(w.objects[k].parent == pan.object_id for k in pieces)
+    assert sorted(w.contents(pan.object_id)) == sorted(pieces + [o.object_id for o in loose[1:]])
+
+
+def test_a_rebuilt_floor_plans_init_action_refuses_an_infinite_position():
+    # json.load reads Infinity: one EnvError naming the field (tests/env/test_world.py: the procedural scenes)
+    ev = gs.FloorPlanEvidence(1)
+    ev.add(_make_hand_traj())
+    floor = gs.build_floor_plan(ev)
+    traj = json.loads(json.dumps(_make_hand_traj()).replace('"x": 1.0', '"x": Infinity'))
+    assert math.isinf(traj["scene"]["init_action"]["x"])
+    with pytest.raises(EnvError, match=r"traj_data \(FloorPlan1, grounded\): traj_data\.scene\.init_action\.x: "
+                                       r"expected a finite number of metres, got inf"):
+        Env(32).reset_floor_plan(floor, traj)
+
+
 def test_hand_written_trajectory_replays_to_its_goal_and_scene_files_round_trip(tmp_path):
     ev = gs.FloorPlanEvidence(1)
     ev.add(_make_hand_traj())
@@ -130,6 +173,23 @@ def test_hand_written_trajectory_replays_to_its_goal_and_scene_files_round_trip(
     assert again.objects == floor.objects and (again.navigable == floor.navigable).all()
     r = replay_trajectory(Env(300), again, _make_hand_traj())
     assert r["success"] and (r["met"], r["total"]) == (1, 1), r
+
+
+def test_alfred_scenes_builds_from_the_split_folders_present_and_says_which(tmp_path, capsys):
+    root = tmp_path / "json_2.1.0"
+    trial = root / "valid_seen" / "pick_and_place_simple-Apple-None-CounterTop-1" / "trial_T0"
+    trial.mkdir(parents=True)
+    (trial / "traj_data.json").write_text(json.dumps(_make_hand_traj()))
+    out = tmp_path / "scenes"
+    assert env_main(["alfred-scenes", "--root", str(root), "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert f"reading valid_seen (no train, valid_unseen folder under {root}" in text
+    assert f"1 floor plan rebuilt in {out} from valid_seen" in text
+    assert json.loads((out / "index.json").read_text())["splits"] == ["valid_seen"]
+    assert gs.load_floor_plan(out, 1).any_receptacle
+    # a root with no split folder at all: one line, exit code 2
+    assert env_main(["alfred-scenes", "--root", str(tmp_path / "scenes"), "--out", str(tmp_path / "o")]) == 2
+    assert "no split folder train, valid_seen, valid_unseen" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------------------------------------
@@ -148,6 +208,20 @@ def test_valid_unseen_floor_plans_are_built_from_valid_unseen_alone(alfred_valid
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["floor_plans"]["FloorPlan424"]["splits"] == ["valid_unseen"]
     assert gs.load_floor_plan(tmp_path, 424).objects == scene.objects
+
+
+def test_every_support_and_parent_of_a_rebuilt_floor_plan_is_an_object_of_it(alfred_valid_root):
+    # a SinkBasin's objectId names its Sink (`Sink|...|SinkBasin`), which no plan touches and no
+    # floor plan builds: it named a support that was not in the world. 1, 16: kitchens; 423: a
+    # bathroom with two basins
+    ev = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [1, 16, 423])
+    for num in (1, 16, 423):
+        floor = gs.build_floor_plan(ev[num])
+        ids = {o.object_id for o in floor.objects}
+        assert any(o.object_type == "SinkBasin" for o in floor.objects)
+        dangling = [(o.object_id, o.support, o.parent) for o in floor.objects
+                    if {o.support, o.parent} - {None} - ids]
+        assert dangling == [], (num, dangling)
 
 
 @pytest.mark.parametrize("scene_num", [16, 207, 1, 8, 20, 224, 415, 423])

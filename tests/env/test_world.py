@@ -159,11 +159,14 @@ def test_slicing_in_a_full_container_puts_the_pieces_it_has_no_room_for_next_to_
         assert x1 <= px0 or x0 >= px1 or z1 <= pz0 or z0 >= pz1, k
         assert math.dist(w.objects[k].position[::2], w.objects[pan].position[::2]) < 0.35
         assert w.objects[k].position[1] == pytest.approx(w.objects[counter].box[4])
-    # the full pan refuses one more thing, as it would have before the slice
+    # the full pan refuses one more thing, as it would have before the slice, and says it is full
     w.held = None
     assert w.apply("PickupObject", beside[0]).success
     info = w.apply("PutObject", pan)
-    assert not info.success and "no valid positions" in info.error
+    assert not info.success
+    assert info.error == (f"PutObject failed: {pan} is full (a Pan holds at most 2: "
+                          f"{', '.join(w.contents(pan))})"), info.error
+    assert w.room(pan) == 0 and w.contents(pan) == [the(w, "Apple"), inside[0]]
 
 
 def test_a_slice_with_nowhere_to_put_its_pieces_fails_and_changes_nothing():
@@ -200,6 +203,27 @@ def test_teleport_refuses_the_poses_reset_refuses(rotation, horizon, key):
                    if not env.scene.navigable[i, j])
     with pytest.raises(EnvError, match=rf"teleport: cell \({blocked[0]}, {blocked[1]}\) is not navigable"):
         env.teleport(AgentPose(blocked[0] * 0.25, blocked[1] * 0.25, 0, 30))
+
+
+@pytest.mark.parametrize("key,value", [("x", math.inf), ("z", -math.inf), ("x", math.nan), ("z", None),
+                                       ("x", "1.0"), ("z", True)])
+def test_a_position_that_is_not_a_finite_number_is_one_env_error_naming_the_field(key, value):
+    # json.load reads Infinity and NaN: reset and teleport refuse them, and None or text, alike
+    env = Env(32)
+    scene = scene_to_alfred(generate_scene(1, 0))
+    obs = env.reset({"scene": scene})
+    pose = env.world.agent
+    with pytest.raises(EnvError) as by_teleport:
+        env.teleport(dataclasses.replace(pose, **{key: value}))
+    assert str(by_teleport.value).startswith(f"teleport.{key}: expected a"), by_teleport.value
+    assert env.world.agent == pose and env.observation() is obs  # nothing moved
+    bad = json.loads(json.dumps(dict(scene, init_action=dict(scene["init_action"], **{key: value}))))
+    with pytest.raises(EnvError, match=rf"^traj_data\.scene\.init_action\.{key}: expected "):
+        env.reset({"scene": bad})
+    if isinstance(value, float):  # the same message from both
+        with pytest.raises(EnvError) as by_reset:
+            env.reset({"scene": bad})
+        assert str(by_teleport.value) == f"teleport{str(by_reset.value)[len('traj_data.scene.init_action'):]}"
 
 
 def test_out_of_reach_and_hidden_targets(env):

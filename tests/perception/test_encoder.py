@@ -150,10 +150,12 @@ def test_cli_conversions(tmp_path, capsys):
     variables, meta = convert.load_encoder_variables(tmp_path / "enc.npz")
     assert meta["width"] == WIDTH and meta["format"] == convert.FORMAT
     np.save(tmp_path / "feat.npy", np.zeros((3, 8, 2, 2), np.float32))
-    assert main(["convert-feat", str(tmp_path / "feat.npy"), str(tmp_path / "orig.npy"), "--length", "3"]) == 0
+    assert main(["convert-feat", str(tmp_path / "feat.npy"), str(tmp_path / "orig.npy"), "--length", "3",
+                 "--frame-shape", "8,2,2"]) == 0
     assert np.load(tmp_path / "orig.npy").shape == (3, 2, 2, 8)
     # 3 rows for 2 frames: no known layout (tests/perception/test_convert_feat.py), refused
-    assert main(["convert-feat", str(tmp_path / "feat.npy"), str(tmp_path / "x.npy"), "--length", "2"]) == 2
+    assert main(["convert-feat", str(tmp_path / "feat.npy"), str(tmp_path / "x.npy"), "--length", "2",
+                 "--frame-shape", "8,2,2"]) == 2
     assert "3 rows for a trajectory of 1 low actions" in capsys.readouterr().err
     assert main(["convert-weights", str(tmp_path / "missing.npz"), str(tmp_path / "x.npz")]) == 2
     assert "does not exist" in capsys.readouterr().err

@@ -74,7 +74,7 @@ def test_every_variant_is_the_encoder_on_the_picked_jpegs_and_reruns_skip_it(raw
     # variants come from one encoder
     valid_dir = raw_root / "valid_seen" / TASK.format(split="valid_seen", k=0)
     np.save(valid_dir / "feat_conv.npy", np.ones((6, 32, 1, 1), np.float32))
-    assert convert_root(raw_root, progress=False)["converted"] == 1
+    assert convert_root(raw_root, progress=False, frame_shape=(32, 1, 1))["converted"] == 1
 
     summary = extract_features(cfg, progress=False, encoder=enc, raw_images=True, workers=2)
     assert summary["errors"] == [] and summary["files_written"] == 2 * 3 + 1 and summary["frames"] == 7 * 6
@@ -109,7 +109,7 @@ def test_every_variant_is_the_encoder_on_the_picked_jpegs_and_reruns_skip_it(raw
     after = _stored(raw_root)
     assert all(np.array_equal(after[k], got[k]) for k in got)
     # convert-feat, rerun, leaves the files made from the raw images alone
-    assert convert_root(raw_root, progress=False)["cached"] == 1
+    assert convert_root(raw_root, progress=False, frame_shape=(32, 1, 1))["cached"] == 1
     np.testing.assert_array_equal(np.load(valid_dir / "features" / "orig.npy"), got[("valid_seen", "0000", "orig")])
 
 

@@ -21,8 +21,8 @@ The package:
 from moca_jax.env.scene.alfred import AGENT_Y, agent_pose_from_alfred, scene_from_alfred, scene_to_alfred
 from moca_jax.env.scene.data import (AGENT_RADIUS, ALL_SCENES, CAMERA_HEIGHT, GRID, HORIZONS, ROTATIONS, SEEN_SCENES,
                                      UNSEEN_SCENES, AgentPose, Appearance, Scene, SceneError, SceneObject,
-                                     check_pose_angles, format_object_id, is_unseen, key_seed, object_id_xyz,
-                                     room_kind, sliced_object_id)
+                                     check_pose, check_pose_angles, format_object_id, is_unseen, key_seed,
+                                     object_id_xyz, room_kind, sliced_object_id)
 from moca_jax.env.scene.geometry import compute_navigable, find_place, footprint, overlap, surface
 from moca_jax.env.scene.handbuilt import build_scene, new_object
 from moca_jax.env.scene.procedural import generate_scene, scene_appearance
@@ -33,5 +33,5 @@ __all__ = [
     "Scene", "format_object_id", "object_id_xyz", "sliced_object_id", "key_seed", "surface", "find_place",
     "footprint", "overlap",
     "compute_navigable", "generate_scene", "scene_appearance", "scene_to_alfred", "scene_from_alfred",
-    "agent_pose_from_alfred", "check_pose_angles", "new_object", "build_scene",
+    "agent_pose_from_alfred", "check_pose", "check_pose_angles", "new_object", "build_scene",
 ]

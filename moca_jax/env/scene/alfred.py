@@ -5,7 +5,7 @@
 
 from __future__ import annotations
 
-from moca_jax.env.scene.data import GRID, AgentPose, Scene, SceneError, SceneObject, check_pose_angles
+from moca_jax.env.scene.data import AgentPose, Scene, SceneError, SceneObject, check_pose
 from moca_jax.env.scene.geometry import surface
 from moca_jax.env.scene.procedural import generate_scene
 
@@ -72,11 +72,9 @@ def _need(d: dict, key: str, tp, where: str):
 def agent_pose_from_alfred(scene_dict: dict, where: str = "scene") -> AgentPose:
     """The AgentPose of an ALFRED `init_action` (TeleportFull), snapped to the grid."""
     ia = _need(scene_dict, "init_action", dict, where)
-    x, z = float(_need(ia, "x", float, where + ".init_action")), float(_need(ia, "z", float, where + ".init_action"))
-    for key in ("rotation", "horizon"):
+    for key in ("x", "z", "rotation", "horizon"):
         _need(ia, key, float, where + ".init_action")
-    rot, hor = check_pose_angles(ia["rotation"], ia["horizon"], where + ".init_action")
-    return AgentPose(round(x / GRID) * GRID, round(z / GRID) * GRID, rot, hor)
+    return check_pose(ia["x"], ia["z"], ia["rotation"], ia["horizon"], where + ".init_action")
 
 
 def scene_from_alfred(scene_dict: dict, where: str = "scene") -> Scene:

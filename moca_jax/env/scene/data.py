@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import math
 from dataclasses import dataclass, field
+from numbers import Real
 
 import numpy as np
 
@@ -68,6 +70,17 @@ class AgentPose:
     def facing(self) -> tuple[int, int]:
         """Cell step (di, dj) of one MoveAhead."""
         return {0: (0, 1), 90: (1, 0), 180: (0, -1), 270: (-1, 0)}[self.rotation % 360]
+
+
+def check_pose(x, z, rotation, horizon, where: str) -> AgentPose:
+    """The pose on the grid (x and z snapped to it, the yaw modulo 360), or SceneError naming the
+    field unless x and z are finite numbers and the angles ALFRED's (`check_pose_angles`): the
+    one check of every pose the agent is put at (reset's init_action, teleport)."""
+    for key, v in (("x", x), ("z", z)):
+        if isinstance(v, bool) or not isinstance(v, Real) or not math.isfinite(v):
+            raise SceneError(f"{where}.{key}: expected a finite number of metres, got {v!r}")
+    rot, hor = check_pose_angles(rotation, horizon, where)
+    return AgentPose(round(x / GRID) * GRID, round(z / GRID) * GRID, rot, hor)
 
 
 def check_pose_angles(rotation, horizon, where: str) -> tuple[int, int]:
@@ -159,8 +172,8 @@ class Scene:
     scene's cell (0, 0): ALFRED's coordinates may be negative, a Scene's start at 0, so planner
     locations (`loc|x|z|...`) are shifted by it. `slice_counts` overrides a class's number of
     pieces (THOR cuts a Bread into up to 9, the catalogue into 3). `any_receptacle` is THOR's
-    PutObject with forceAction: any pickupable goes in any receptacle where it fits, instead of
-    the catalogue's `receptacles` lists.
+    PutObject with forceAction: any pickupable goes in any receptacle, instead of the catalogue's
+    `receptacles` lists, and no receptacle has a capacity (`room`).
     """
 
     scene_num: int
@@ -186,6 +199,13 @@ class Scene:
     @property
     def floor_plan(self) -> str:
         return f"FloorPlan{self.scene_num}"
+
+    def room(self, recep: SceneObject, n_contents: int) -> float:
+        """How many more objects `recep` takes while it holds `n_contents`: the catalogue's
+        capacity (`ObjectClass.room`: a Pan 2, a Mug 1, inf for most) in the procedural scenes,
+        no limit (inf) in scenes with THOR's rules (`any_receptacle`). The one capacity rule of
+        a kind of scene: PutObject, SliceObject, the expert and the task sampler all ask here."""
+        return math.inf if self.any_receptacle else recep.cls.room(n_contents)
 
     def object(self, object_id: str) -> SceneObject:
         for o in self.objects:

@@ -62,8 +62,8 @@ def find_place(recep: SceneObject, obj_size: tuple[float, float, float], others:
     `others` are the receptacle's current contents. Candidates lie on a grid over the surface;
     with `near` the closest free one to that point is taken (the world's deterministic rule),
     with `rng` a random free one (the generator's). Small containers with a capacity (a Mug, a
-    StoveBurner) centre their single content and ignore its footprint. `capacity=False` ignores
-    the class's capacity (THOR has none; the grounded scenes ask for that).
+    StoveBurner) centre their single content and ignore its footprint. `capacity=False` leaves the
+    class's capacity to the caller (the world asks `Scene.room`, which the rebuilt floor plans lift).
     """
     s = surface(recep)
     if s is None:

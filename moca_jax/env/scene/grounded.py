@@ -33,7 +33,7 @@ import numpy as np
 
 from moca_jax.env import objects as cat
 from moca_jax.env.scene.data import (AGENT_RADIUS, CAMERA_HEIGHT, GRID, AgentPose, Appearance, Scene, SceneError,
-                                     SceneObject, check_pose_angles, format_object_id, is_unseen, key_seed,
+                                     SceneObject, check_pose, format_object_id, is_unseen, key_seed,
                                      object_id_xyz, room_kind)
 from moca_jax.env.scene.alfred import apply_toggles_and_dirt
 from moca_jax.env.scene.geometry import footprint, surface
@@ -81,12 +81,10 @@ def parse_object_id(object_id: str, where: str) -> tuple[str, tuple[float, float
 
 
 def _pose_of(init_action: dict, where: str) -> AgentPose:
-    try:
-        x, z = float(init_action["x"]), float(init_action["z"])
-    except (KeyError, TypeError, ValueError):
-        raise SceneError(f"{where}: expected a TeleportFull dict with numbers x and z, got {init_action!r}") from None
-    rot, hor = check_pose_angles(init_action.get("rotation"), init_action.get("horizon"), where)
-    return AgentPose(round(x / GRID) * GRID, round(z / GRID) * GRID, rot, hor)
+    if not isinstance(init_action, dict) or "x" not in init_action or "z" not in init_action:
+        raise SceneError(f"{where}: expected a TeleportFull dict with numbers x and z, got {init_action!r}")
+    return check_pose(init_action["x"], init_action["z"], init_action.get("rotation"), init_action.get("horizon"),
+                      where)
 
 
 def replay_poses(traj: dict, where: str = "traj_data") -> list[AgentPose]:
@@ -455,9 +453,11 @@ def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
     _uncover(fixtures, sorted(evidence.targets, key=lambda t: (t[:3], t[3] or "")))
     _stand_on_counters(fixtures)
     _mount_fronts(fixtures)
+    ids = {o.object_id for o in fixtures}
     for o in fixtures:
-        if o.object_type == "SinkBasin":  # the faucet's basin: ALFRED's `Sink|...|SinkBasin`
-            o.support = o.object_id.rsplit("|", 1)[0] if o.object_id.count("|") == 4 else None
+        if o.object_type == "SinkBasin":  # ALFRED's `Sink|...|SinkBasin` stands in its Sink, where that is built
+            sink = o.object_id.rsplit("|", 1)[0] if o.object_id.count("|") == 4 else None
+            o.support = sink if sink in ids else None
     xs = [cells_alfred[:, 0].min(), cells_alfred[:, 0].max()] + [v for o in fixtures for v in footprint(o)[0::2]]
     zs = [cells_alfred[:, 1].min(), cells_alfred[:, 1].max()] + [v for o in fixtures for v in footprint(o)[1::2]]
     ox = int(math.floor((min(xs) - MARGIN) / GRID))
