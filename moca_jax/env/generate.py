@@ -25,7 +25,7 @@ from moca_jax import alfred_spec as spec
 from moca_jax.env import env as envlib
 from moca_jax.env import expert
 from moca_jax.env import trajectory as trajlib
-from moca_jax.util import progress_bar, write_json
+from moca_jax.util import exit_with_parent, progress_bar, write_json
 
 SPLITS = ("train", "valid_seen", "valid_unseen")
 TRAJ_FILE = "traj_data.json"
@@ -136,7 +136,7 @@ def generate_dataset(out_dir, counts: dict[str, int], seed: int, workers: int = 
         else:
             # spawn, not fork: the caller may have started JAX's threads (the training pipeline)
             ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=exit_with_parent) as pool:
                 for split, i, rel in pool.map(_job, todo, chunksize=max(1, len(todo) // (8 * workers))):
                     locations[split, i] = rel
                     bar.update(1)
@@ -282,7 +282,7 @@ def replay_dataset(root, split: str, frame_size: int = spec.FRAME_SIZE, progress
                 add(*_replay_job(job))
         else:
             ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=exit_with_parent) as pool:
                 for res in pool.map(_replay_job, jobs, chunksize=max(1, len(jobs) // (8 * workers))):
                     add(*res)
     out = {}

@@ -28,7 +28,7 @@ from moca_jax.config import Config, ConfigError, apply_overrides, from_dict, rea
 from moca_jax.evaluation import metrics
 from moca_jax.evaluation.store import SplitLogs, task_key
 from moca_jax.jit_maps import MapGuard
-from moca_jax.util import progress_bar, write_json
+from moca_jax.util import exit_with_parent, progress_bar, write_json
 
 AGENTS = ("model", "expert", "expert_ocl", "random")
 RESULTS_FILE = "results.json"
@@ -115,6 +115,7 @@ _WORKER: dict[str, Any] = {}
 def _init_worker(spec: dict) -> None:
     """Build the envs once per process (spawned workers and the main process). A failure is
     kept and raised by the first group (a raising Pool initializer would respawn forever)."""
+    exit_with_parent()  # a spawned worker ends with its parent, even one killed with SIGKILL
     try:
         _setup_worker(spec)
     except Exception as exc:  # noqa: BLE001

@@ -44,7 +44,7 @@ from moca_jax.data.augment import augment_frames
 from moca_jax.data.features import RAW_IMAGES_KEY, FeatureError, FeatureStore
 from moca_jax.perception.encoder import FrozenEncoder, config_encoder, resize_frames
 from moca_jax.perception.frames import Frame, config_frame_source, raw_image_frames, replay
-from moca_jax.util import file_digest, progress_bar
+from moca_jax.util import exit_with_parent, file_digest, progress_bar
 
 
 FRAMES_PER_PROCESS = 4000
@@ -269,6 +269,7 @@ _PROCESS: dict = {}  # in a feature process: the config, its encoder and its fra
 def _init_process(cfg, root: str, key: str) -> None:
     import cv2
 
+    exit_with_parent()
     cv2.setNumThreads(1)  # the processes share the cores between them
     _PROCESS.update(cfg=cfg, key=key, encoder=config_encoder(cfg, build=False, progress=False),
                     source=_config_source(cfg, root))
