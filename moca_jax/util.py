@@ -222,8 +222,8 @@ def exit_with_parent() -> None:
     from multiprocessing.connection import wait
 
     parent = multiprocessing.parent_process()
-    if parent is None:
-        return
+    if parent is None or any(t.name == "exit-with-parent" for t in threading.enumerate()):
+        return  # the main process, or one already watching (an initializer may run more than once)
 
     def watch() -> None:
         wait([parent.sentinel])

@@ -256,17 +256,11 @@ def _fingerprint(cfg: Config, agent: str, run_dir: str | None, which: str) -> di
 def _check_run_encoder(run_dir: str) -> None:
     """The run's frame encoder exists (and is the one it trained with): evaluation loads it,
     never trains one, so a missing one is this one error, before any worker starts."""
-    from moca_jax.perception.weights import (WeightsMissing, cached_weights, default_encoder_path,
-                                             default_segmenter_path, run_encoder_config)
+    from moca_jax.perception.weights import WeightsMissing, feature_weights, run_encoder_config
 
     run_cfg = read_config_json(Path(run_dir) / "config.json")
     try:
-        run_cfg = run_encoder_config(run_cfg, run_dir)
-        if run_cfg.perception.mode == "resnet":
-            cached_weights(run_cfg.perception.encoder_weights, "encoder_weights", default_encoder_path(run_cfg), None)
-        elif run_cfg.perception.mode == "predicted":
-            cached_weights(run_cfg.perception.segmenter_weights, "segmenter_weights", default_segmenter_path(run_cfg),
-                           None)
+        feature_weights(run_encoder_config(run_cfg, run_dir))
     except WeightsMissing as e:
         raise EvalError(f"run {str(run_dir)!r}: {e}") from None
 

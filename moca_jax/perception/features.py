@@ -146,8 +146,7 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
             store = FeatureStore(ref.dir)
             variants = split_variants(cfg, split)
             if raw_images and not ref.path.is_file():
-                errors.append(f"{ref.path}: trajectory file does not exist (listed in the split file as "
-                              f"{split}: {ref.task!r})")
+                errors.append(str(ref.missing()))
                 continue
             if raw_images:  # keyed as the simulator's, so that a rerun skips exactly what is done
                 wanted = RAW_IMAGES_KEY + trajectory_key(key, ref.path)

@@ -83,24 +83,34 @@ def cached_weights(configured: str, key: str, default: Path, build: Callable[[Pa
 # the encoder of a trained run
 
 
+# The weights file each perception mode's features come from: (config key, what it is, its
+# default). 'semantic' reads the instance map and has none.
+_FEATURE_WEIGHTS = {"resnet": ("encoder_weights", "encoder", default_encoder_path),
+                    "predicted": ("segmenter_weights", "segmenter", default_segmenter_path)}
+
+
+def feature_weights(cfg) -> Path | None:
+    """The weights file `cfg`'s features come from (`perception.mode`: the ResNet's, or the
+    region segmenter's for 'predicted'; None for 'semantic'): the configured file, else the
+    cached default; a missing one is `WeightsMissing` (nothing is made here)."""
+    entry = _FEATURE_WEIGHTS.get(cfg.perception.mode)
+    if entry is None:
+        return None
+    key, _, default = entry
+    return cached_weights(getattr(cfg.perception, key), key, default(cfg), None)
+
+
 def encoder_record(cfg) -> dict | None:
     """What names the encoder of `cfg`'s features: {'mode': 'semantic'}, or {'mode': 'resnet' or
     'predicted', 'path', 'sha256'} of the encoder's or the segmenter's weights; None while they
     do not exist (e.g. features made by hand)."""
-    if cfg.perception.mode == "semantic":
-        return {"mode": "semantic"}
-    if cfg.perception.mode == "predicted":  # the segmenter whose class probabilities make the features
-        try:
-            path = cached_weights(cfg.perception.segmenter_weights, "segmenter_weights", default_segmenter_path(cfg),
-                                  None)
-        except WeightsMissing:
-            return None
-        return {"mode": "predicted", "path": str(path), "sha256": file_digest(path)}
     try:
-        path = cached_weights(cfg.perception.encoder_weights, "encoder_weights", default_encoder_path(cfg), None)
+        path = feature_weights(cfg)
     except WeightsMissing:
         return None
-    return {"mode": "resnet", "path": str(path), "sha256": file_digest(path)}
+    if path is None:
+        return {"mode": cfg.perception.mode}
+    return {"mode": cfg.perception.mode, "path": str(path), "sha256": file_digest(path)}
 
 
 def write_encoder_record(cfg, run_dir: str | os.PathLike) -> None:
@@ -118,10 +128,10 @@ def run_encoder_config(run_cfg, run_dir: str | os.PathLike | None):
     if path is None or not path.is_file():
         return run_cfg
     record = json.loads(path.read_text())
-    if record.get("mode") not in ("resnet", "predicted"):
+    if record.get("mode") not in _FEATURE_WEIGHTS:
         return run_cfg
     weights = Path(record["path"])
-    key, what = ("encoder_weights", "encoder") if record["mode"] == "resnet" else ("segmenter_weights", "segmenter")
+    key, what, _ = _FEATURE_WEIGHTS[record["mode"]]
     if not weights.is_file():
         raise WeightsMissing(f"{path}: the run was trained with the {what} {str(weights)!r}, which does not "
                              f"exist any more; restore it (or set perception.{key} to a copy)")
@@ -133,5 +143,6 @@ def run_encoder_config(run_cfg, run_dir: str | os.PathLike | None):
 
 
 __all__ = ["RUN_ENCODER_FILE", "ENCODER_FIELDS", "SEGMENTER_FIELDS", "WeightsMissing", "weights_key",
-           "perception_dir", "default_encoder_path", "default_segmenter_path", "cached_weights", "encoder_record",
+           "perception_dir", "default_encoder_path", "default_segmenter_path", "cached_weights", "feature_weights",
+           "encoder_record",
            "write_encoder_record", "run_encoder_config"]
