@@ -6,7 +6,12 @@
     python evaluate.py --agent random --data data/sim_quick --split valid_seen
 
 Results go to <run>/eval/ (or --out): one JSON line per episode as it finishes (so an
-interrupted evaluation resumes where it stopped), results.json, and optional videos/actions.
+interrupted evaluation resumes where it stopped), results.json, failures.md (how the episodes
+ended, their first failed actions and error categories, per task type; `python -m
+moca_jax.evaluation.failures DIR` makes it from existing logs), and optional videos/actions.
+On ALFRED's trajectories replayed on rebuilt floor plans (data.source=alfred_grounded) the Task
+column counts the annotations of the trajectories the replay dropped as failed episodes, as the
+paper scores every annotation; "Task (kept)" beside it is the rate over the kept episodes.
 
 Several processes (on one machine or on hosts sharing the output folder) split the episodes:
 start the same command in each with --distributed and JAX_COORDINATOR_ADDRESS=host:port,
@@ -67,7 +72,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     from moca_jax.config import Config, ConfigError, apply_overrides, load_config, read_config_json
     from moca_jax.data.schema import DataError
-    from moca_jax.evaluation import export, report, runner
+    from moca_jax.evaluation import export, failures, report, runner
 
     primary = True
     try:
@@ -123,6 +128,7 @@ def main(argv=None) -> int:
         export.export_actions({s: runner.load_records(out_dir, s) for s in splits}, args.export_actions)
         print(f"\nleaderboard actions: {args.export_actions}")
     print(f"\nresults: {out_dir / runner.RESULTS_FILE}")
+    print(f"failures (how episodes ended, their first failed actions): {out_dir / failures.FAILURES_FILE}")
     return 0
 
 

@@ -41,6 +41,11 @@ class DataConfig:
     # traj_data.json), read only; and how many of each split's trajectories to replay (0 or a split
     # left out = all), chosen in a fixed pseudo-random order (moca_jax/env/grounded_data.py).
     alfred_root: str = ""
+    # ALFRED's gen/layouts folder (FloorPlan<n>-layout.npy): the reachable positions the rebuilt
+    # floor plans' navigable cells come from; "" = <alfred_root>/../../gen/layouts (ALFRED's
+    # repository), "none" = the earlier builder's cells of the expert paths (evaluated paths carve
+    # the map).
+    alfred_layouts: str = ""
     alfred_trajectories: dict[str, int] = field(
         default_factory=lambda: {"train": 0, "valid_seen": 0, "valid_unseen": 0}
     )
@@ -508,7 +513,7 @@ LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode"
                               "train.tensorboard": False, "train.loss_norm": "batch", "train.best_by": "loss",
                               "eval.mask_shape": "instance", "eval.class_choice": "argmax",
                               "data.max_valid_annotations": 0,
-                              "data.length_grouping": 0, "data.alfred_root": "",
+                              "data.length_grouping": 0, "data.alfred_root": "", "data.alfred_layouts": "",
                               "data.alfred_trajectories": {"train": 0, "valid_seen": 0, "valid_unseen": 0}}
 
 

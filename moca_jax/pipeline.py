@@ -130,7 +130,7 @@ def _grounded_data(cfg: Config, root: Path, splits: Sequence[str], progress: boo
     counts = {s: int(cfg.data.alfred_trajectories.get(s, 0)) for s in splits}
     try:
         report = prepare_grounded_root(cfg.data.alfred_root, root, counts, frame_size=cfg.env.frame_size,
-                                       progress=progress)
+                                       layouts=cfg.data.alfred_layouts, progress=progress)
     except (GroundingError, SceneError) as e:
         raise PipelineError(str(e)) from None
     if progress:

@@ -50,6 +50,24 @@ def _alfred_archive() -> Path | None:
     return None
 
 
+def _layouts_archive() -> Path | None:
+    """ALFRED's gen/layouts archive: $MOCA_ALFRED_LAYOUTS_ARCHIVE or ../shared/alfred beside the checkout."""
+    env = os.environ.get("MOCA_ALFRED_LAYOUTS_ARCHIVE")
+    for path in ([Path(env)] if env else []) + [REPO.parent / "shared" / "alfred" / "alfred_layouts.tar.xz"]:
+        if path.is_file():
+            return path
+    return None
+
+
+def _extract_layouts(dest: Path) -> None:
+    """ALFRED's layouts at dest/gen/layouts (where the grounded builder looks beside
+    dest/data/json_2.1.0), when the archive is there; the `alfred_layouts` fixture skips without."""
+    archive = _layouts_archive()
+    if archive is not None:
+        with tarfile.open(archive) as tf:
+            tf.extractall(dest, filter="data")
+
+
 def _extract(members: list[str], dest: Path) -> Path:
     archive = _alfred_archive()
     if archive is None:
@@ -64,6 +82,7 @@ def _extract(members: list[str], dest: Path) -> Path:
         with tarfile.open(archive) as tf:
             chosen = [m for m in tf.getmembers() if any(m.name.startswith(p) for p in members)]
             tf.extractall(dest, members=chosen, filter="data")
+    _extract_layouts(dest)
     return dest / "data" / "json_2.1.0"
 
 
@@ -82,6 +101,16 @@ def alfred_full_root(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def alfred_layouts(alfred_valid_root) -> Path:
+    """ALFRED's gen/layouts folder (FloorPlan<n>-layout.npy ...), beside alfred_valid_root as in ALFRED's repository."""
+    folder = alfred_valid_root.parent.parent / "gen" / "layouts"
+    if not folder.is_dir():
+        pytest.skip("ALFRED layouts archive not found: set MOCA_ALFRED_LAYOUTS_ARCHIVE or place it at "
+                    "../shared/alfred/alfred_layouts.tar.xz")
+    return folder
+
+
+@pytest.fixture(scope="session")
 def alfred_splits_file(alfred_valid_root) -> Path:
     return alfred_valid_root.parent / "splits" / "oct21.json"
 
@@ -94,14 +123,16 @@ def _link_trajectories(src: Path, split: str, task_dirs, dest: Path, as_split: s
 
 
 @pytest.fixture(scope="session")
-def alfred_mini_root(alfred_valid_root, tmp_path_factory) -> Path:
+def alfred_mini_root(alfred_valid_root, alfred_layouts, tmp_path_factory) -> Path:
     """A small ALFRED json_2.1.0 folder of real trajectories for the grounded source: train = the 5
     of FloorPlan207 (valid_seen's, all replaying on their rebuilt floor plan), valid_seen = the 9
     of FloorPlan16, valid_unseen = 3 of FloorPlan424 plus a copy of the first whose pickup target
     was taken out of its object_poses (its replay fails: 'target not in scene')."""
     import json
 
-    dest = tmp_path_factory.mktemp("alfred_mini") / "json_2.1.0"
+    base = tmp_path_factory.mktemp("alfred_mini")
+    dest = base / "data" / "json_2.1.0"
+    (base / "gen").symlink_to(alfred_layouts.parent)  # the layouts where ALFRED's repository keeps them
 
     def trials(split: str, scene_num: int):
         return sorted((alfred_valid_root / split).glob(f"*-{scene_num}/trial_*"))

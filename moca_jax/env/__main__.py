@@ -77,25 +77,29 @@ def _cmd_replay(args) -> int:
 
 
 def _cmd_alfred_scenes(args) -> int:
-    from moca_jax.env.grounded import ALL_SPLITS, build_scenes, present_splits
+    from moca_jax.env.grounded import ALL_SPLITS, blocked_share, build_scenes, present_splits
 
     t0 = time.perf_counter()
     splits = present_splits(args.root)
     absent = [s for s in ALL_SPLITS if s not in splits]
     print(f"reading {', '.join(splits)}" + (f" (no {', '.join(absent)} folder under {args.root}: the floor plans "
                                             "come from the splits present)" if absent else ""))
-    scenes = build_scenes(args.root, args.out, progress=not args.quiet)
+    scenes = build_scenes(args.root, args.out, layouts=args.layouts, progress=not args.quiet)
     cells = sorted(int(s.navigable.sum()) for s in scenes.values())
-    print(f"{plural(len(scenes), 'floor plan')} rebuilt in {args.out} from {', '.join(splits)} after "
-          f"{time.perf_counter() - t0:.1f} s (navigable cells: median {cells[len(cells) // 2] if cells else 0}); "
-          f"summary {args.out / 'index.json'}")
+    index = json.loads((args.out / "index.json").read_text())
+    blocked, empty = blocked_share(index["floor_plans"])
+    print(f"{plural(len(scenes), 'floor plan')} rebuilt in {args.out} from {', '.join(splits)} and layouts "
+          f"{index['layouts']} after {time.perf_counter() - t0:.1f} s (navigable cells: median "
+          f"{cells[len(cells) // 2] if cells else 0}); blocked moves into empty-looking cells: {empty} of {blocked} "
+          f"({100 * empty / max(blocked, 1):.1f} %); summary {args.out / 'index.json'}")
     return 0 if scenes else 1
 
 
 def _cmd_alfred_replay(args) -> int:
     from moca_jax.env.grounded import replay_split
 
-    res = replay_split(args.root, args.split, scenes_dir=args.scenes, limit=args.limit, progress=not args.quiet)
+    res = replay_split(args.root, args.split, scenes_dir=args.scenes, limit=args.limit, layouts=args.layouts,
+                       progress=not args.quiet)
     print(f"{args.split}: {res['successes']}/{res['trajectories']} trajectories reach all their goal conditions "
           f"({100 * res['success_rate']:.1f} %; goal conditions {100 * res['goal_condition_rate']:.1f} %) on "
           f"{res['floor_plans']} rebuilt floor plans, {res['wall_s']['total']:.0f} s "
@@ -138,6 +142,11 @@ def _cmd_show(args) -> int:
                          fps=args.fps, png_dir=args.png_dir)
     print(f"wrote {path}")
     return 0
+
+
+LAYOUTS_HELP = ("ALFRED's gen/layouts folder (FloorPlan<n>-layout.npy: the reachable positions the navigable "
+                "cells come from; default ROOT/../../gen/layouts, as in ALFRED's repository), or 'none' for "
+                "navigable cells from the expert paths (the earlier builder: evaluated paths carve the map)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -193,12 +202,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     a = sub.add_parser("alfred-scenes", help="rebuild ALFRED's floor plans from its trajectory files",
                        description="Rebuild every ALFRED floor plan as a simulator Scene: navigable cells from "
-                                   "the expert poses, fixtures at their objectIds sized by class priors and the "
+                                   "ALFRED's reachable positions (--layouts), blocks where nothing else stops the "
+                                   "agent, fixtures at their objectIds sized by class priors and the "
                                    "poses that use them (moca_jax/env/scene/grounded.py). Seen floor plans come "
                                    "from train + valid_seen, valid_unseen's four from valid_unseen alone. Writes "
                                    "OUT/FloorPlan<n>.json and OUT/index.json.")
     a.add_argument("--root", required=True, type=Path, help="ALFRED's json_2.1.0 folder (train/, valid_seen/, ...)")
     a.add_argument("--out", required=True, type=Path, help="output folder for the scene files")
+    a.add_argument("--layouts", default="", metavar="DIR", help=LAYOUTS_HELP)
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(fn=_cmd_alfred_scenes)
 
@@ -212,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="split to replay (default valid_seen)")
     ar.add_argument("--scenes", type=Path, default=None,
                     help="scene folder written by alfred-scenes (default: rebuild the split's floor plans now)")
+    ar.add_argument("--layouts", default="", metavar="DIR", help=LAYOUTS_HELP + " (when rebuilding)")
     ar.add_argument("--limit", type=int, default=None,
                     help="replay only N trajectories, the first N of the fixed pseudo-random order that "
                          "data.alfred_trajectories takes (a larger N extends a smaller one)")

@@ -46,12 +46,34 @@ def present_splits(root) -> tuple[str, ...]:
     return present
 
 
-def build_scenes(root, out_dir=None, *, scene_nums=None, progress: bool = True) -> dict[int, "gs.Scene"]:
+def default_layouts(root) -> Path:
+    """Where ALFRED's repository keeps its layouts beside json_2.1.0: `<root>/../../gen/layouts`
+    (alfred/data/json_2.1.0 and alfred/gen/layouts)."""
+    return Path(root).resolve().parent.parent / "gen" / "layouts"
+
+
+def resolve_layouts(root, layouts) -> Path | None:
+    """The layouts folder to build with: `layouts` (a folder), "" for `default_layouts(root)`, or
+    "none" for none (the earlier builder, whose navigable cells are the expert paths)."""
+    if str(layouts) == "none":
+        return None
+    folder = Path(layouts) if str(layouts or "") else default_layouts(root)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: no such folder; expected ALFRED's gen/layouts (FloorPlan<n>-layout.npy, "
+                                "from ALFRED's repository; config key 'data.alfred_layouts', option --layouts), or "
+                                "'none' for navigable cells from the expert paths, which lets evaluated paths "
+                                "carve the map")
+    return folder
+
+
+def build_scenes(root, out_dir=None, *, scene_nums=None, layouts="", progress: bool = True) -> dict[int, "gs.Scene"]:
     """Every floor plan of `root` (train + valid_seen for the seen ones, valid_unseen alone for its
-    four) as a Scene, from the split folders `root` holds (`present_splits`); with `out_dir`,
-    written as FloorPlan<n>.json plus index.json (a summary, with the splits it read)."""
+    four) as a Scene, from the split folders `root` holds (`present_splits`) and ALFRED's layouts
+    (`resolve_layouts`); with `out_dir`, written as FloorPlan<n>.json plus index.json (a summary,
+    with the splits and layouts it read and each plan's blocked moves)."""
     wanted = None if scene_nums is None else set(int(n) for n in scene_nums)
     present = present_splits(root)
+    folder = resolve_layouts(root, layouts)
     splits = [s for s in present if wanted is None or any(s in gs.splits_for(n) for n in wanted)]
     files = sum(1 for s in splits for _ in gs.iter_split_files(root, s))
     with progress_bar(total=files, desc="read trajectories", unit="traj", disable=not progress) as bar:
@@ -59,23 +81,35 @@ def build_scenes(root, out_dir=None, *, scene_nums=None, progress: bool = True) 
     scenes, index = {}, {}
     for num in sorted(evidence):
         ev = evidence[num]
-        scene = gs.build_floor_plan(ev)
+        reachable = gs.read_reachable(folder, num) if folder is not None else None
+        scene = gs.build_floor_plan(ev, reachable)
         scenes[num] = scene
         index[f"FloorPlan{num}"] = {"splits": list(gs.splits_for(num)), "trajectories": ev.trajectories,
-                                    "navigable_cells": int(scene.navigable.sum()), "fixtures": len(scene.objects),
+                                    "navigable_cells": int(scene.navigable.sum()),
+                                    "layout_cells": len(reachable) if reachable is not None else None,
+                                    "fixtures": len(scene.objects), "blocks": len(scene.structure),
                                     "fixtures_dropped": len(ev.fixtures) - len(scene.objects),
-                                    "unmodelled_classes": dict(ev.skipped_classes)}
+                                    **gs.blocked_moves(scene), "unmodelled_classes": dict(ev.skipped_classes)}
         if out_dir is not None:
             write_json(gs.scene_file(out_dir, num), gs.scene_to_json(scene), indent=None)
     if out_dir is not None:
         write_json(Path(out_dir) / "index.json", {"format": gs.FORMAT, "root": str(root), "splits": list(present),
+                                                  "layouts": str(folder) if folder else "none",
                                                   "floor_plans": index})
     return scenes
+
+
+def blocked_share(index: dict) -> tuple[int, int]:
+    """(blocked moves, those into empty-looking cells) over an index's floor plans."""
+    plans = index.values()
+    return sum(p["blocked"] for p in plans), sum(p["empty_looking"] for p in plans)
 
 
 def failure_category(error: str) -> str:
     """A named failure category of a step's error string (for the replay's table)."""
     e = error or ""
+    if "the way ahead is blocked" in e:
+        return "way ahead blocked"
     if "out of reach" in e:
         return "out of reach"
     if "is full" in e:
@@ -155,7 +189,7 @@ def replay_trajectory(env: Env, floor: "gs.Scene", traj: dict, where: str = "tra
     if not success and not category:
         category, failure = "goal not met after a clean replay", f"{met}/{total} goal conditions"
     return {"success": success, "met": met, "total": total, "category": "" if success else category,
-            "failure": "" if success else failure, "interactions": n_inter, "mask_agree": agree,
+            "failure": failure, "interactions": n_inter, "mask_agree": agree,
             "clean": not failure}
 
 
@@ -192,7 +226,7 @@ def _category(err: str) -> str:
 
 
 def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None, progress: bool = True,
-                 frame_size: int = spec.FRAME_SIZE) -> dict:
+                 frame_size: int = spec.FRAME_SIZE, layouts="") -> dict:
     """Replay every expert trajectory of `split` on its rebuilt floor plan: success rate, goal-
     condition rate, failures by category (and a few examples each), mask agreement, wall time."""
     t0 = time.perf_counter()
@@ -202,7 +236,7 @@ def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None,
     if scenes_dir is not None:
         floors = {n: gs.load_floor_plan(scenes_dir, n) for n in nums}
     else:
-        floors = build_scenes(root, scene_nums=nums, progress=progress)
+        floors = build_scenes(root, scene_nums=nums, layouts=layouts, progress=progress)
     t_scenes = time.perf_counter() - t0
     env = Env(frame_size)
     cats, examples, per_type = Counter(), {}, {}
@@ -234,4 +268,5 @@ def replay_split(root, split: str, *, scenes_dir=None, limit: int | None = None,
             "floor_plans": len(floors)}
 
 
-__all__ = ["build_scenes", "choose", "replay_split", "replay_trajectory", "failure_category"]
+__all__ = ["build_scenes", "blocked_share", "default_layouts", "resolve_layouts", "choose",
+           "replay_split", "replay_trajectory", "failure_category"]

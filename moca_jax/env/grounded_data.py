@@ -16,7 +16,9 @@ it writes, under `out_root`:
 - `splits.json`: the kept trajectories, one entry per human annotation (ALFRED's language as it
   is), in the order they were chosen;
 - `grounding.json`: every chosen trajectory kept or dropped, dropped ones under the category of
-  their first failing step (`grounded.replay_trajectory`), with the times.
+  their first failing step (`grounded.replay_trajectory`), each with its `annotations` and
+  `path_len_weight` (len(plan.low_actions)), with the times. `dropped_annotations(root)` counts
+  the dropped trajectories' episodes, which the evaluation scores as failures (`with_dropped`).
 
 The trajectories of a split are chosen in a fixed pseudo-random order (a hash of each one's
 `<task>/<trial>`), so that the first N mix task types and floor plans and a larger N extends a
@@ -35,7 +37,7 @@ from pathlib import Path
 from typing import Mapping
 
 from moca_jax.env.env import Env
-from moca_jax.env.grounded import ALL_SPLITS, build_scenes, choose, present_splits, replay_trajectory
+from moca_jax.env.grounded import ALL_SPLITS, build_scenes, choose, present_splits, replay_trajectory, resolve_layouts
 from moca_jax.env.scene import grounded as gs
 from moca_jax.env.scene.data import SceneError
 from moca_jax.env.trajectory import SIMULATOR_VERSION, mask_args
@@ -88,11 +90,23 @@ def _check_request(alfred_root: Path, counts: Mapping[str, int]) -> None:
                                  "(config key 'data.alfred_root')")
 
 
-def ensure_scenes(alfred_root: Path, folder: Path, needed, *, progress: bool = True) -> dict[int, tuple]:
+def _layouts_key(layouts: Path | None) -> str:
+    """The layouts folder and a digest of its layout files ("none" without)."""
+    if layouts is None:
+        return "none"
+    h = hashlib.sha256()
+    for path in sorted(layouts.glob(gs.LAYOUT_FILE.format(n="*"))):
+        h.update(path.name.encode() + path.read_bytes())
+    return f"{layouts}:{h.hexdigest()[:12]}"
+
+
+def ensure_scenes(alfred_root: Path, folder: Path, needed, *, layouts: Path | None = None,
+                  progress: bool = True) -> dict[int, tuple]:
     """{n: (Scene, digest)} of the floor plans `needed`, built where missing or stale (another builder,
-    ALFRED folder or set of its split folders) and kept in `folder`."""
+    ALFRED folder, set of its split folders or layouts) and kept in `folder`. `layouts`: ALFRED's
+    gen/layouts folder, or None for navigable cells from the expert paths."""
     index_path = folder / "index.json"
-    key = builder_key()
+    key = f"{builder_key()}/{_layouts_key(layouts)}"
     try:
         index = json.loads(index_path.read_text())
     except (FileNotFoundError, json.JSONDecodeError):
@@ -104,7 +118,7 @@ def ensure_scenes(alfred_root: Path, folder: Path, needed, *, progress: bool = T
     plans = index["floor_plans"]
     missing = sorted(n for n in needed if f"FloorPlan{n}" not in plans or not gs.scene_file(folder, n).is_file())
     if missing:
-        built = build_scenes(alfred_root, scene_nums=missing, progress=progress)
+        built = build_scenes(alfred_root, scene_nums=missing, layouts=layouts or "none", progress=progress)
         for n in missing:
             if n not in built:
                 raise SceneError(f"FloorPlan{n}: no trajectory in {', '.join(gs.splits_for(n))} of {alfred_root} "
@@ -134,9 +148,11 @@ def grounded_copy(traj: dict, masks: dict, *, frame_size: int, floor_plan: int, 
 
 
 def prepare_grounded_root(alfred_root, out_root, counts: Mapping[str, int], *, frame_size: int = 300,
-                          progress: bool = True) -> dict:
+                          layouts="", progress: bool = True) -> dict:
     """Write (or complete) the grounded dataset of `counts` ({split: trajectories, 0 = all}); returns
-    the report also written to `<out_root>/grounding.json` (see the module docstring)."""
+    the report also written to `<out_root>/grounding.json` (see the module docstring). `layouts`:
+    ALFRED's gen/layouts folder ("" = beside the ALFRED folder, `grounded.default_layouts`; "none"
+    = navigable cells from the expert paths)."""
     t0 = time.perf_counter()
     if not str(alfred_root or ""):
         raise GroundingError("config key 'data.alfred_root' is empty; with data.source=alfred_grounded it names "
@@ -144,11 +160,15 @@ def prepare_grounded_root(alfred_root, out_root, counts: Mapping[str, int], *, f
     alfred_root, out = Path(alfred_root).expanduser().resolve(), Path(out_root)
     counts = dict(counts)
     _check_request(alfred_root, counts)
+    try:
+        layouts_dir = resolve_layouts(alfred_root, layouts)
+    except FileNotFoundError as e:
+        raise GroundingError(str(e)) from None
     chosen = {split: choose(alfred_root, split, n) for split, n in counts.items()}
     trajs = {split: [(p, gs.read_traj(p)) for p in paths] for split, paths in chosen.items()}
     needed = {t["scene"]["scene_num"] for items in trajs.values() for _, t in items}
     t_read = time.perf_counter() - t0
-    floors = ensure_scenes(alfred_root, scenes_dir(out), needed, progress=progress)
+    floors = ensure_scenes(alfred_root, scenes_dir(out), needed, layouts=layouts_dir, progress=progress)
     t_scenes = time.perf_counter() - t0 - t_read
 
     try:
@@ -192,9 +212,11 @@ def prepare_grounded_root(alfred_root, out_root, counts: Mapping[str, int], *, f
                                    indent=None)
                     elif dest.is_file():
                         dest.unlink()  # kept before, stale now
-                recs[task] = rec
+                n_anns = len(traj["turk_annotations"]["anns"])
+                # its episodes and their L* (what dropped_annotations counts without the ALFRED folder)
+                rec = recs[task] = {**rec, "annotations": n_anns, "path_len_weight": len(traj["plan"]["low_actions"])}
                 if rec["kept"]:
-                    entries += [{"repeat_idx": i, "task": task} for i in range(len(traj["turk_annotations"]["anns"]))]
+                    entries += [{"repeat_idx": i, "task": task} for i in range(n_anns)]
                 else:
                     cats[rec["category"]] += 1
                 bar.update(1)
@@ -203,13 +225,54 @@ def prepare_grounded_root(alfred_root, out_root, counts: Mapping[str, int], *, f
                               "annotations": len(entries), "dropped_by_category": dict(cats.most_common())}
     t_replay = time.perf_counter() - t1
     write_json(out / SPLITS_FILE, splits_json)
-    report = {"format": FORMAT, "alfred_root": str(alfred_root), "frame_size": frame_size, "splits": summary,
+    report = {"format": FORMAT, "alfred_root": str(alfred_root), "layouts": str(layouts_dir or "none"),
+              "frame_size": frame_size, "splits": summary,
               "floor_plans": len(floors), "replayed_now": replayed,
               "seconds": {"read": round(t_read, 2), "scenes": round(t_scenes, 2), "replay": round(t_replay, 2),
                           "total": round(time.perf_counter() - t0, 2)},
               "trajectories": records}
     write_json(out / REPORT_FILE, report)
     return report
+
+
+def dropped_annotations(data_root) -> dict[str, dict]:
+    """{split: {"trajectories", "annotations", "path_len_weight"}} of the trajectories the replay
+    dropped from the grounded root `data_root`: how many, their annotations (= the episodes that
+    ALFRED's evaluation scores and this root's splits.json leaves out) and the sum of those
+    episodes' L* (len(plan.low_actions), for path-length-weighted rates). From each record's
+    `annotations` / `path_len_weight`, or, in reports written before records had them, from its
+    source `<alfred_root>/<split>/<task>/traj_data.json`. A missing or unreadable grounding.json
+    or source file is a GroundingError naming it."""
+    path = Path(data_root) / REPORT_FILE
+    try:
+        report = json.loads(path.read_text())
+        records = report["trajectories"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as e:
+        raise GroundingError(f"{path}: cannot read the grounding report of this data.source=alfred_grounded "
+                             f"root ({type(e).__name__}: {e}); expected the file prepare_grounded_root writes "
+                             "(rerun the preparation, e.g. python train.py --config configs/alfred_cpu.py)") from None
+    out = {}
+    for split, recs in records.items():
+        n = {"trajectories": 0, "annotations": 0, "path_len_weight": 0}
+        for task, rec in recs.items():
+            if rec["kept"]:
+                continue
+            if "annotations" in rec and "path_len_weight" in rec:
+                anns, length = rec["annotations"], rec["path_len_weight"]
+            else:
+                src = Path(report.get("alfred_root", "")) / split / task / gs.TRAJ_FILE
+                try:
+                    traj = json.loads(src.read_text())
+                    anns, length = len(traj["turk_annotations"]["anns"]), len(traj["plan"]["low_actions"])
+                except (OSError, json.JSONDecodeError, KeyError, TypeError) as e:
+                    raise GroundingError(f"{src}: the source of dropped trajectory {split}/{task} in {path} cannot "
+                                         f"be read ({type(e).__name__}: {e}); its annotations are counted from it "
+                                         "(the report's alfred_root is ALFRED's json folder)") from None
+            n["trajectories"] += 1
+            n["annotations"] += anns
+            n["path_len_weight"] += anns * length
+        out[split] = n
+    return out
 
 
 def format_report(report: dict) -> str:
@@ -225,5 +288,5 @@ def format_report(report: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["prepare_grounded_root", "ensure_scenes", "grounded_copy", "choose", "scenes_dir", "builder_key",
-           "format_report", "GroundingError", "SCENES_DIR", "REPORT_FILE", "FORMAT"]
+__all__ = ["prepare_grounded_root", "dropped_annotations", "ensure_scenes", "grounded_copy", "choose", "scenes_dir",
+           "builder_key", "format_report", "GroundingError", "SCENES_DIR", "REPORT_FILE", "FORMAT"]

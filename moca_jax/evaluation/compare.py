@@ -31,12 +31,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+from moca_jax.evaluation.failures import END_REASONS
 from moca_jax.evaluation.runner import META_FILE
 from moca_jax.evaluation.store import ResultsLogError, SplitLogs, log_names
 from moca_jax.intervals import paired_proportion_difference_interval
 from moca_jax.util import format_table, write_json
-
-END_REASONS = ("stop", "max_fails", "max_steps", "subgoal", "error")
 
 
 class CompareError(ValueError):

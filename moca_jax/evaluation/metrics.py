@@ -80,6 +80,23 @@ def aggregate(records: Iterable[Mapping]) -> dict[str, float]:
     }
 
 
+def with_dropped(records: Iterable[Mapping], dropped_episodes: int, dropped_path_len_weight: float) -> dict:
+    """SR and PLW SR over `records` plus `dropped_episodes` episodes that count as failures
+    (success 0, path-length-weighted score 0), whose L* sum to `dropped_path_len_weight`: ALFRED's
+    `get_metrics` as if those episodes had been run and failed. For a grounded data root, whose
+    replay dropped some of ALFRED's trajectories (env/grounded_data.dropped_annotations), this is
+    the figure comparable to the paper's, which scores every annotation. Goal-condition rates are
+    not given: a dropped episode's condition total is unknown, so they stay over the kept episodes."""
+    records = list(records)
+    n = len(records) + dropped_episodes
+    n_success = sum(1 for r in records if r["success"])
+    L_total = sum(float(r["path_len_weight"]) for r in records) + float(dropped_path_len_weight)
+    plw_s = sum(episode_scores(r)["plw_s_spl"] for r in records)
+    return {"episodes": n, "dropped_episodes": dropped_episodes, "successes": n_success,
+            "success_rate": n_success / n if n else 0.0,
+            "plw_success_rate": plw_s / L_total if L_total > 0 else 0.0}
+
+
 def split_metrics(records: Iterable[Mapping]) -> dict[str, dict]:
     """{"all": metrics, "<task_type>": metrics (or {} when the split has none of that type)}."""
     records = list(records)

@@ -74,6 +74,7 @@ class _Row:
     error: str = ""
     traceback: str = ""
     actions: list = field(default_factory=list)
+    first_fail_error: str = ""  # the env's error text of the first failed action (evaluation/failures.py)
     obs: Any = None
     total_conditions: int | None = None
 
@@ -179,6 +180,8 @@ def _apply(row: _Row, d: Decision, is_forced: bool, max_steps: int, max_fails: i
     if on_step is not None:
         on_step(i, before, d, info)
     if not info.success:
+        if row.fails == 0:
+            row.first_fail_error = info.error or ""
         row.fails += 1
     if row.fails < max_fails or row.subgoal_idx is not None:  # see the module doc
         row.t += 1
@@ -217,5 +220,5 @@ def _record(row: _Row, split: str) -> dict:
     if total is None:
         total = expected_conditions(traj)
     base.update(success=success, goal_conditions_met=met, goal_conditions_total=total,
-                path_len_weight=len(low), actions=row.actions)
+                path_len_weight=len(low), actions=row.actions, first_fail_error=row.first_fail_error)
     return base

@@ -10,7 +10,9 @@ spawned processes (each builds its agent and envs once). Only this process write
 `<out>/<split>.jsonl` (and `<split>.subgoals.jsonl`), appended, flushed and fsynced per group,
 so a killed evaluation resumes where it stopped and no episode is lost, duplicated or dropped.
 `<out>/eval_meta.json` pins what produced the lines (agent, run, eval settings): resuming with
-different settings is an error instead of a mixed table. The metrics go to `<out>/results.json`.
+different settings is an error instead of a mixed table. The metrics go to `<out>/results.json`,
+the failure tables (how episodes ended, their first failed actions: evaluation/failures.py) to
+`<out>/failures.md`.
 
 Departure from MOCA (documented, deliberate): an episode that raises is a recorded failure.
 """
@@ -25,10 +27,10 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from moca_jax.config import Config, ConfigError, apply_overrides, from_dict, read_config_json, to_dict
-from moca_jax.evaluation import metrics
+from moca_jax.evaluation import failures, metrics
 from moca_jax.evaluation.store import SplitLogs, task_key
 from moca_jax.jit_maps import MapGuard
-from moca_jax.util import exit_with_parent, progress_bar, write_json
+from moca_jax.util import exit_with_parent, progress_bar, write_json, write_text
 
 AGENTS = ("model", "expert", "expert_ocl", "random")
 RESULTS_FILE = "results.json"
@@ -352,7 +354,10 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
              env_factory: str = "moca_jax.env:Env", distributed: bool = False,
              _stop_after_groups: int | None = None) -> dict:
     """Evaluate an agent on splits; returns {split: {"all": metrics, "<task_type>": metrics,
-    ["subgoals": {subgoal_type: metrics}]}} (docs/contracts.md §7) and writes results.json.
+    ["subgoals": {subgoal_type: metrics}], ["with_dropped": ...]}} (docs/contracts.md §7) and writes
+    results.json. On a grounded data root (`grounded_drops`) "with_dropped" is the Task SR and PLW SR
+    with the trajectories the replay dropped counted as failed episodes (the paper scores every
+    annotation); "all" and the rest stay over the kept episodes.
 
     `env_factory` ("module:callable", called with frame_size=...) makes each worker's envs; it is
     a name, not an object, so that spawned workers can import it. `_stop_after_groups` stops
@@ -390,6 +395,7 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
     out_dir = Path(out_dir) if out_dir is not None else default_out_dir(run_dir, data_root, agent)
     meta = _fingerprint(cfg, agent, str(run_dir) if run_dir else None, which)
     _check_meta(out_dir, meta, fresh)
+    drops = grounded_drops(cfg, data_root, splits)  # before any episode runs: a bad grounding.json stops here
 
     # work: every (split, episode[, subgoal]) not yet in its logs. Every process reads them all here,
     # while none writes (a barrier follows), so all cut the same groups.
@@ -447,13 +453,15 @@ def evaluate(cfg: Config, *, run_dir: str | os.PathLike | None = None, agent: st
     elapsed = time.time() - t0
     procs.barrier("eval_done", SHARE_TIMEOUT_S)  # every share written before the results are read
 
-    results = collect(out_dir, splits, subgoals)
+    results = collect(out_dir, splits, subgoals, drops=drops)
     complete = all(expected[k] <= set(log.load()) for k, log in logs.items())
     if procs.index == 0:
         write_json(out_dir / RESULTS_FILE, fsync=True, obj={
             "results": results, "meta": meta, "episodes_run_now": sum(len(g) for g in pending) if complete else None,
             "seconds_now": elapsed, "complete": complete, "processes": procs.count,
             "config": to_dict(cfg)})
+        write_text(out_dir / failures.FAILURES_FILE,
+                   failures.format_failures({s: failures.failure_summary(load_records(out_dir, s)) for s in splits}))
     return results
 
 
@@ -521,17 +529,59 @@ def _run_tagged(arg):
     return gid, _run_items(group)
 
 
-def collect(out_dir: str | os.PathLike, splits: Iterable[str], subgoals: bool = False) -> dict:
-    """Metrics from the JSON lines in `out_dir` (what `evaluate` returns)."""
+def collect(out_dir: str | os.PathLike, splits: Iterable[str], subgoals: bool = False, *,
+            drops: dict | None = None) -> dict:
+    """Metrics from the JSON lines in `out_dir` (what `evaluate` returns). With `drops`
+    (`grounded_drops`: a grounded data root) each split also gets its `with_dropped` block."""
     out_dir = Path(out_dir)
     results = {}
     for split in splits:
         # sorted by key: the sums (and so the floats) do not depend on the finishing order
         records = load_records(out_dir, split)
         results[split] = metrics.split_metrics(records)
+        if drops is not None:
+            results[split]["with_dropped"] = _with_dropped(records, drops[split])
         if subgoals:
             results[split]["subgoals"] = metrics.subgoal_metrics(load_records(out_dir, split, subgoals=True))
     return results
+
+
+def grounded_drops(cfg: Config, data_root, splits: Iterable[str]) -> dict | None:
+    """For a grounded data root (`cfg.data.source == 'alfred_grounded'`, the setting that also gives
+    the envs its floor plans: `env_kwargs`): {split: {"trajectories", "annotations",
+    "path_len_weight"} of the trajectories its replay dropped (`grounded_data.dropped_annotations`),
+    plus "kept": the split file's (task, repeat_idx)}; None for the other sources. A grounded root
+    without a readable grounding.json (or an older one without the dropped sources) is an EvalError."""
+    if cfg.data.source != "alfred_grounded":
+        return None
+    from moca_jax.env.grounded_data import REPORT_FILE, GroundingError, dropped_annotations
+
+    try:
+        dropped = dropped_annotations(data_root)
+    except GroundingError as e:
+        raise EvalError(str(e)) from None
+    out = {}
+    for split in splits:
+        if split not in dropped:
+            raise EvalError(f"{Path(data_root) / REPORT_FILE}: no record of split {split!r} (it has "
+                            f"{', '.join(dropped) or 'none'}); prepare the root with that split")
+        out[split] = {**dropped[split], "kept": list_episodes(data_root, cfg.data.splits_file, split)}
+    return out
+
+
+def _with_dropped(records: list[dict], drop: dict) -> dict:
+    """A grounded split's headline: SR and PLW SR with the dropped trajectories' episodes counted as
+    failures (`metrics.with_dropped`), when the records are exactly the split's kept episodes
+    (`complete`); otherwise (--max-episodes, an unfinished run) only the counts, marked
+    `complete: False`: a part of the kept episodes plus every dropped one would be neither figure."""
+    kept = {tuple(k) for k in drop["kept"]}
+    done = {task_key(r) for r in records}
+    if done != kept:
+        return {"complete": False, "dropped_episodes": drop["annotations"],
+                "dropped_trajectories": drop["trajectories"], "kept_episodes": len(kept),
+                "evaluated_episodes": len(done & kept)}
+    return {**metrics.with_dropped(records, drop["annotations"], drop["path_len_weight"]), "complete": True,
+            "dropped_trajectories": drop["trajectories"], "kept_episodes": len(kept)}
 
 
 def load_records(out_dir: str | os.PathLike, split: str, subgoals: bool = False) -> list[dict]:
@@ -540,5 +590,5 @@ def load_records(out_dir: str | os.PathLike, split: str, subgoals: bool = False)
     return [r for _, r in sorted(logs.load().items())]
 
 
-__all__ = ["evaluate", "collect", "default_out_dir", "build_agent", "apply_preset", "PRESETS", "EvalError", "AGENTS",
-           "task_key", "load_records"]
+__all__ = ["evaluate", "collect", "grounded_drops", "default_out_dir", "build_agent", "apply_preset", "PRESETS",
+           "EvalError", "AGENTS", "task_key", "load_records"]

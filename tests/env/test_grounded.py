@@ -181,7 +181,11 @@ def test_alfred_scenes_builds_from_the_split_folders_present_and_says_which(tmp_
     trial.mkdir(parents=True)
     (trial / "traj_data.json").write_text(json.dumps(_make_hand_traj()))
     out = tmp_path / "scenes"
-    assert env_main(["alfred-scenes", "--root", str(root), "--out", str(out), "--quiet"]) == 0
+    # no layouts beside a hand-made root: one clear error naming the folder it looked for
+    assert env_main(["alfred-scenes", "--root", str(root), "--out", str(out), "--quiet"]) == 2
+    assert f"{tmp_path.parent / 'gen' / 'layouts'}: no such folder; expected ALFRED's gen/layouts" in \
+        capsys.readouterr().err
+    assert env_main(["alfred-scenes", "--root", str(root), "--out", str(out), "--quiet", "--layouts", "none"]) == 0
     text = capsys.readouterr().out
     assert f"reading valid_seen (no train, valid_unseen folder under {root}" in text
     assert f"1 floor plan rebuilt in {out} from valid_seen" in text
@@ -196,27 +200,32 @@ def test_alfred_scenes_builds_from_the_split_folders_present_and_says_which(tmp_
 # ALFRED's own files
 
 
-def test_valid_unseen_floor_plans_are_built_from_valid_unseen_alone(alfred_valid_root, tmp_path):
+def _alfred_cells(scene) -> set:
+    """A rebuilt floor plan's navigable cells on ALFRED's grid."""
+    ox, oz = scene.grid_origin
+    return {(i + ox, j + oz) for i, j in scene.navigable_cells()}
+
+
+def test_valid_unseen_floor_plans_are_built_from_valid_unseen_alone(alfred_valid_root, alfred_layouts, tmp_path):
     # the fixture's root holds no train/ folder: reading it would fail
     assert not (alfred_valid_root / "train").exists()
     scenes = build_scenes(alfred_valid_root, tmp_path, scene_nums=[424], progress=False)
     scene = scenes[424]
     assert scene.unseen and scene.room_kind == "bathroom"
-    ev = gs.collect_evidence(alfred_valid_root, ["valid_unseen", "valid_seen"], [424])[424]
-    assert int(scene.navigable.sum()) == len(ev.cells) > 20
     assert {o.object_type for o in scene.objects} >= {"CounterTop", "SinkBasin", "Faucet", "Toilet"}
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["floor_plans"]["FloorPlan424"]["splits"] == ["valid_unseen"]
+    assert index["layouts"] == str(alfred_layouts)
     assert gs.load_floor_plan(tmp_path, 424).objects == scene.objects
 
 
-def test_every_support_and_parent_of_a_rebuilt_floor_plan_is_an_object_of_it(alfred_valid_root):
+def test_every_support_and_parent_of_a_rebuilt_floor_plan_is_an_object_of_it(alfred_valid_root, alfred_layouts):
     # a SinkBasin's objectId names its Sink (`Sink|...|SinkBasin`), which no plan touches and no
     # floor plan builds: it named a support that was not in the world. 1, 16: kitchens; 423: a
     # bathroom with two basins
     ev = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [1, 16, 423])
     for num in (1, 16, 423):
-        floor = gs.build_floor_plan(ev[num])
+        floor = gs.build_floor_plan(ev[num], gs.read_reachable(alfred_layouts, num))
         ids = {o.object_id for o in floor.objects}
         assert any(o.object_type == "SinkBasin" for o in floor.objects)
         dangling = [(o.object_id, o.support, o.parent) for o in floor.objects
@@ -225,7 +234,7 @@ def test_every_support_and_parent_of_a_rebuilt_floor_plan_is_an_object_of_it(alf
 
 
 @pytest.mark.parametrize("scene_num", [16, 207, 1, 8, 20, 224, 415, 423])
-def test_real_valid_seen_trajectories_replay_to_their_goal_conditions(alfred_valid_root, scene_num):
+def test_real_valid_seen_trajectories_replay_to_their_goal_conditions(alfred_valid_root, alfred_layouts, scene_num):
     # built from valid_seen's own files (train is not in the fixture): every trajectory of these
     # floor plans succeeds. 16: a kitchen (heat, cool, clean, movable receptacle); 207: a living
     # room; 1, 8, 20: kitchens that failed before the start state and basin fixes (a knife picked
@@ -233,7 +242,10 @@ def test_real_valid_seen_trajectories_replay_to_their_goal_conditions(alfred_val
     # from a sink basin counted as one of its contents); 224, 415: a dresser's drawers, 423: a
     # bathroom counter's drawers and a faucet, which the rebuilt boxes hid before they were mounted
     ev = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [scene_num])[scene_num]
-    floor = gs.build_floor_plan(ev)
+    # the fixture holds no train/: valid_seen's paths stand in for the training split's (which the
+    # builder adds to the layout's cells), so that this checks the fixtures, not the layout
+    ev.walked["train"] |= ev.walked.pop("valid_seen")
+    floor = gs.build_floor_plan(ev, gs.read_reachable(alfred_layouts, scene_num))
     env = Env(300)
     done = 0
     for path in gs.iter_split_files(alfred_valid_root, "valid_seen"):
@@ -244,3 +256,56 @@ def test_real_valid_seen_trajectories_replay_to_their_goal_conditions(alfred_val
         assert r["success"], (path, r)
         done += 1
     assert done == ev.trajectories >= 3
+
+
+def test_navigable_cells_come_from_alfreds_layout_not_from_the_evaluated_paths(alfred_valid_root, alfred_layouts):
+    # every reachable position of ALFRED's layout is navigable, and every navigable cell is one of
+    # them or a free cell beside them: valid_seen's own paths add none (the training split's would)
+    num = 16
+    reachable = gs.read_reachable(alfred_layouts, num)
+    ev = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [num])[num]
+    cells = _alfred_cells(gs.build_floor_plan(ev, reachable))
+    assert reachable <= cells <= reachable | gs.near_reachable(reachable)
+    # a valid_seen expert that walks off through a wall changes no cell; the earlier builder, whose
+    # cells are the paths, opens its way
+    path = next(p for p in gs.iter_split_files(alfred_valid_root, "valid_seen") if p.parent.parent.name.endswith("-16"))
+    traj = gs.read_traj(path)
+    walk = [{"high_idx": 0, "api_action": {"action": "MoveAhead"}, "discrete_action": {"action": "MoveAhead_25"}}]
+    traj["plan"]["low_actions"] = walk * 40 + traj["plan"]["low_actions"]
+    wanderer = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [num])[num]
+    wanderer.add(traj, "wanderer", "valid_seen")
+    assert _alfred_cells(gs.build_floor_plan(wanderer, reachable)) == cells
+    assert not _alfred_cells(gs.build_floor_plan(wanderer)) <= reachable | gs.near_reachable(reachable)
+    # as training evidence, the same walk is ALFRED's word that those cells are reachable
+    trained = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [num])[num]
+    trained.add(traj, "wanderer", "train")
+    assert _alfred_cells(gs.build_floor_plan(trained, reachable)) - cells
+
+
+def test_every_blocked_move_runs_into_something_drawn(alfred_valid_root, alfred_layouts):
+    # the earlier builder's walls stood a metre beyond its cells: most refused moves ran into empty
+    # floor. Now a block stands on every cell the agent may not enter that nothing else covers
+    ev = gs.collect_evidence(alfred_valid_root, ["valid_seen"], [1, 207])
+    for num in (1, 207):
+        floor = gs.build_floor_plan(ev[num], gs.read_reachable(alfred_layouts, num))
+        moves = gs.blocked_moves(floor)
+        assert moves["blocked"] > 50 and moves["empty_looking"] <= 0.05 * moves["blocked"], (num, moves)
+        bare = dataclasses.replace(floor, structure=[])
+        assert gs.blocked_moves(bare)["empty_looking"] > 0.2 * moves["blocked"], num
+        for x0, _, z0, x1, _, z1, _ in floor.structure:  # no block on a cell the agent may enter
+            i0, i1 = math.ceil(x0 / GRID), math.floor(x1 / GRID)
+            j0, j1 = math.ceil(z0 / GRID), math.floor(z1 / GRID)
+            assert not floor.navigable[i0:i1 + 1, j0:j1 + 1].any()
+
+
+def test_a_missing_or_malformed_layout_is_one_clear_error(tmp_path):
+    with pytest.raises(SceneError, match=r"FloorPlan7-layout\.npy: no such file; expected ALFRED's layout of "
+                                         r"FloorPlan7 \(ALFRED's gen/layouts folder, config key "
+                                         r"'data.alfred_layouts'\)"):
+        gs.read_reachable(tmp_path, 7)
+    np.save(tmp_path / "FloorPlan7-layout.npy", np.zeros((4, 3)))
+    with pytest.raises(SceneError, match=r"expected an \(N, 2\) array of finite reachable \(x, z\) positions, "
+                                         r"got shape \(4, 3\)"):
+        gs.read_reachable(tmp_path, 7)
+    np.save(tmp_path / "FloorPlan7-layout.npy", np.array([[0.25, -0.5], [0.5, -0.5]]))
+    assert gs.read_reachable(tmp_path, 7) == {(1, -2), (2, -2)}

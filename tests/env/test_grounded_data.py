@@ -11,7 +11,7 @@ import pytest
 from moca_jax.alfred_spec import has_interaction
 from moca_jax.data import schema
 from moca_jax.env import Env, EnvError, iter_trajectory_frames
-from moca_jax.env.grounded_data import GroundingError, prepare_grounded_root, scenes_dir
+from moca_jax.env.grounded_data import GroundingError, dropped_annotations, prepare_grounded_root, scenes_dir
 from moca_jax.env.scene import grounded as gs
 from moca_jax.env.show import write_episode
 from moca_jax.env.trajectory import rle_decode
@@ -73,6 +73,10 @@ def test_bad_requests_are_one_clear_error(alfred_mini_root, tmp_path):
         prepare_grounded_root(alfred_mini_root, tmp_path / "out", {"tests_seen": 1}, progress=False)
     with pytest.raises(GroundingError, match="count >= 0"):
         prepare_grounded_root(alfred_mini_root, tmp_path / "out", {"train": -1}, progress=False)
+    with pytest.raises(GroundingError, match=r"nowhere: no such folder; expected ALFRED's gen/layouts .*"
+                                             r"config key 'data.alfred_layouts'"):
+        prepare_grounded_root(alfred_mini_root, tmp_path / "out", {"train": 1}, layouts=tmp_path / "nowhere",
+                              progress=False)
     assert not (tmp_path / "out").exists()
 
 
@@ -81,3 +85,43 @@ def test_show_renders_a_grounded_episode(grounded, tmp_path):
     entry = json.loads((out / "splits.json").read_text())["train"][0]
     gif = write_episode(out / "train" / entry["task"], tmp_path / "episode.gif")  # at the masks' own 300 px
     assert gif.stat().st_size > 0
+
+BROKEN = "pick_and_place_simple-Plunger-None-Cabinet-424/trial_T00000000_000000_000000"  # alfred_mini_root's
+
+
+def test_dropped_annotations_count_the_dropped_trajectories_episodes(grounded, tmp_path):
+    out, report = grounded
+    got = dropped_annotations(out)
+    # valid_unseen drops the broken copy of trial_T20190908_021510_064551: 3 annotations, 26 low actions
+    assert got["valid_unseen"] == {"trajectories": 1, "annotations": 3, "path_len_weight": 3 * 26}
+    assert got["train"] == {"trajectories": 0, "annotations": 0, "path_len_weight": 0}
+    assert got["valid_seen"]["trajectories"] == report["splits"]["valid_seen"]["dropped"]  # the builder's business
+    rec = report["trajectories"]["valid_unseen"][BROKEN]
+    assert (rec["kept"], rec["annotations"], rec["path_len_weight"]) == (False, 3, 26)
+    # a record written before records had the counts: read from its source under the report's alfred_root
+    old = json.loads((out / "grounding.json").read_text())
+    del old["trajectories"]["valid_unseen"][BROKEN]["annotations"]
+    (tmp_path / "grounding.json").write_text(json.dumps(old))
+    assert dropped_annotations(tmp_path) == got
+    old["alfred_root"] = str(tmp_path / "moved")  # the records with counts need no source
+    (tmp_path / "grounding.json").write_text(json.dumps(old))
+    with pytest.raises(GroundingError, match=f"moved/valid_unseen/{BROKEN}/traj_data.json: the source of dropped "
+                                             f"trajectory valid_unseen/{BROKEN} in {tmp_path / 'grounding.json'}"):
+        dropped_annotations(tmp_path)
+
+
+def test_expert_evaluation_counts_the_dropped_episodes_as_failures(grounded, alfred_mini_root, tmp_path):
+    from moca_jax.config import Config
+    from moca_jax.evaluation.runner import evaluate
+
+    out, _ = grounded
+    cfg = Config()
+    cfg.data.source, cfg.data.root, cfg.data.alfred_root = "alfred_grounded", str(out), str(alfred_mini_root)
+    cfg.env.frame_size = 300
+    res = evaluate(cfg, agent="expert", data_root=out, splits=["valid_unseen"], out_dir=tmp_path / "e",
+                   batch_episodes=3, progress=False)["valid_unseen"]
+    # the 3 kept trials (18, 26 and 20 low actions, 3 annotations each) succeed; the broken one's 3 fail
+    assert (res["all"]["episodes"], res["all"]["success_rate"]) == (9, 1.0)
+    wd = res["with_dropped"]
+    assert (wd["complete"], wd["episodes"], wd["dropped_episodes"], wd["success_rate"]) == (True, 12, 3, 0.75)
+    assert wd["plw_success_rate"] == pytest.approx(3 * 64 / (3 * 64 + 3 * 26), rel=1e-5)

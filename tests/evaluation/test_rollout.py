@@ -56,6 +56,29 @@ def test_random_agent_is_seeded_and_ends_by_limits():
         assert r["fails"] == 4 or r["steps"] == 30
 
 
+class NumberedErrors(FakeEnv):
+    """FakeEnv whose failed steps say which failure they are: 'failure 1', 'failure 2', ..."""
+
+    def reset(self, traj):
+        self.failures = 0
+        return super().reset(traj)
+
+    def step(self, action, mask):
+        obs, info = super().step(action, mask)
+        if not info.success:
+            self.failures += 1
+            info.error = f"failure {self.failures}"
+        return obs, info
+
+
+def test_the_first_failed_actions_error_text_is_recorded():
+    eps = _make_episodes(2)
+    random, expert = (run_group([NumberedErrors()], agent, eps[:1], split="s", max_steps=30, max_fails=4)[0]
+                      for agent in (RandomAgent(seed=1), ExpertAgent()))
+    assert random["fails"] == 4 and random["first_fail_error"] == "failure 1"
+    assert expert["fails"] == 0 and expert["first_fail_error"] == ""
+
+
 class ScriptedPolicy:
     """Action logits follow a per-task script; records the fed-back previous actions."""
 

@@ -56,6 +56,9 @@ def test_expert_baseline_counts_the_raising_episode(data, tmp_path):
     assert len(lines) == 8
     bad = [json.loads(line) for line in lines if json.loads(line)["error"]]
     assert {b["task_id"] for b in bad} == {"boom"} and "RuntimeError" in bad[0]["traceback"]
+    failures = (tmp_path / "out" / "failures.md").read_text()  # the failure table, beside results.json
+    assert "## valid_seen: 8 episodes, 6 succeeded (75.0 %)" in failures and "## valid_unseen: 4 episodes" in failures
+    assert "| error      | 2        | 25.0    | 0         |" in failures
 
 
 def test_killed_and_resumed_equals_uninterrupted(data, tmp_path):

@@ -7,6 +7,7 @@ import pytest
 
 from moca_jax.config import Config
 from moca_jax.env.generate import generate_dataset
+from moca_jax.evaluation.failures import UNKNOWN, first_failure
 from moca_jax.evaluation.runner import EvalError, evaluate, load_records
 
 REPO = Path(__file__).resolve().parents[2]
@@ -47,6 +48,9 @@ def test_random_agent_runs(sim_root, tmp_path):
     recs = load_records(tmp_path / "r", "valid_seen")
     assert all(r["end_reason"] in ("max_fails", "max_steps") for r in recs)
     assert all(r["fails"] == 10 or r["steps"] == 40 for r in recs)
+    # the env's error text of each episode's first failure is kept, and the failure table names it
+    failed = [r for r in recs if r["fails"]]
+    assert failed and all(r["first_fail_error"] and first_failure(r)[1] != UNKNOWN for r in failed)
 
 
 def test_cli_expert_subgoals_and_export(sim_root, tmp_path, capsys, monkeypatch):
@@ -63,6 +67,8 @@ def test_cli_expert_subgoals_and_export(sim_root, tmp_path, capsys, monkeypatch)
     dump = json.loads((tmp_path / "actions.json").read_text())
     assert set(dump) == {"valid_unseen"} and len(dump["valid_unseen"]) == len(load_records(out, "valid_unseen"))
     assert len(list((out / "videos").iterdir())) == 1
+    assert f"failures (how episodes ended, their first failed actions): {out / 'failures.md'}" in text
+    assert "## valid_unseen: 1 episode, 1 succeeded (100.0 %)" in (out / "failures.md").read_text()
     # a bad request is one clear message, exit code 2
     assert cli.main(["--agent", "expert", "--data", str(tmp_path / "missing"), "--no-progress"]) == 2
     assert "does not exist" in capsys.readouterr().err

@@ -3,9 +3,17 @@ trajectory files, and each trajectory's initial state on it.
 
 What the files give, and how each part of the Scene is made from it:
 
-- navigable cells: the union of the agent poses the expert trajectories pass through (replay
-  `scene.init_action`, then MoveAhead / Rotate / Look on the 0.25 m grid; yaw 0 = +z, 90 = +x).
-  The room's walls are the bounding box of those cells and the objects, plus a margin.
+- navigable cells: ALFRED's reachable positions (`gen/layouts/FloorPlan<n>-layout.npy`, as AI2-THOR
+  reported them to ALFRED's generator; `read_reachable`), so that no evaluated path carves the
+  map. Those positions stop one cell short of most walls, where the experts walk: the cells one
+  step (8-neighbourhood) from them and the ring around their bounding box are navigable too
+  unless a rebuilt fixture stands on its centre, and so is every cell a training trajectory walks
+  (`CARVING_SPLITS`). Without the layouts (`reachable=None`, the earlier builder) the navigable
+  cells are the poses every trajectory passes through (replay `scene.init_action`, then
+  MoveAhead / Rotate / Look on the 0.25 m grid; yaw 0 = +z, 90 = +x).
+- walls one cell beyond the outermost navigable cell (or fixture); what blocks the agent is drawn:
+  every other cell no fixture covers gets a low block (`Scene.structure`), so that no move is
+  refused by something the agent cannot see (`blocked_moves` counts them).
 - fixtures (receptacles, faucets, lamps, ...): at their objectId positions (`Class|x|y|z`), sized
   by the catalogue's class prior, grown to hold the objects the plans pick up from them and, for
   large furniture (counters, tables, beds), to reach the point the agent looked at when it put
@@ -41,8 +49,15 @@ from moca_jax.env.scene.procedural import scene_appearance
 
 FORMAT = "moca_jax.grounded_scene.v1"
 TRAJ_FILE = "traj_data.json"
-MARGIN = 1.0  # m of room kept around the cells and objects (where the walls stand)
 CLEARANCE = 0.15  # m a fixture keeps from every navigable cell (the agent stands there)
+LAYOUT_FILE = "FloorPlan{n}-layout.npy"  # ALFRED's gen/layouts: reachable (x, z) on the 0.25 m grid
+# With the layouts, only training paths add navigable cells: no evaluated path carves the map.
+CARVING_SPLITS = ("train",)
+# A cell beside the reachable ones stays navigable unless its centre is inside a fixture's footprint
+# (0 m; chosen on the train split's paths: 96.4 % of them stay on navigable cells, 90.9 % at CLEARANCE).
+BESIDE_CLEARANCE = 0.0
+BLOCK_HEIGHT = 0.4  # m: the block drawn on a cell the agent cannot enter and no fixture covers
+BLOCK_GAP = 0.02  # m between a block's side and its cells' edge (the blocks read as separate pieces)
 WALL_HEIGHT = 2.6
 # THOR cuts these into more pieces than the catalogue (the largest index in ALFRED's plans + 1).
 SLICE_COUNTS = {"Apple": 3, "Tomato": 7, "Bread": 9, "Lettuce": 8, "Potato": 9, "Egg": 1}
@@ -157,7 +172,7 @@ class FloorPlanEvidence:
     """What one floor plan's trajectories say about it (ALFRED's coordinates)."""
 
     scene_num: int
-    cells: set = dataclasses.field(default_factory=set)
+    walked: dict = dataclasses.field(default_factory=lambda: defaultdict(set))  # split -> cells its poses visit
     fixtures: dict = dataclasses.field(default_factory=dict)
     trajectories: int = 0
     skipped_classes: dict = dataclasses.field(default_factory=lambda: defaultdict(int))
@@ -165,17 +180,22 @@ class FloorPlanEvidence:
     targets: set = dataclasses.field(default_factory=set)
     sources: list = dataclasses.field(default_factory=list)  # pickups' source receptacles, resolved at build
 
+    @property
+    def cells(self) -> set:
+        """Every cell a trajectory's poses visit, of any split."""
+        return set().union(*self.walked.values())
+
     def fixture(self, object_id: str, cls: str, xyz) -> _Fixture:
         f = self.fixtures.get(object_id)
         if f is None:
             f = self.fixtures[object_id] = _Fixture(object_id, cls, tuple(xyz))
         return f
 
-    def add(self, traj: dict, where: str = "traj_data") -> None:
-        """Add one trajectory: its poses' cells, the fixtures it touches and where it touches them."""
+    def add(self, traj: dict, where: str = "traj_data", split: str = "train") -> None:
+        """Add one trajectory of `split`: its poses' cells, the fixtures it touches and where."""
         poses = replay_poses(traj, where)
         self.trajectories += 1
-        self.cells.update((int(round(p.x / GRID)), int(round(p.z / GRID))) for p in poses)
+        self.walked[split].update((int(round(p.x / GRID)), int(round(p.z / GRID))) for p in poses)
         lows = traj["plan"]["low_actions"]
         first_touch = {}
         for k, low in enumerate(lows):
@@ -441,13 +461,113 @@ def _mount_fronts(fixtures: list[SceneObject]) -> None:
             o.support = best.object_id
 
 
-def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
-    """The Scene of one floor plan (fixtures only; pickupables come with each trajectory)."""
+def read_reachable(layouts_dir, scene_num: int) -> set[tuple[int, int]]:
+    """ALFRED's reachable positions of a floor plan as grid cells (round(x / GRID), round(z / GRID)),
+    from `<layouts_dir>/FloorPlan<n>-layout.npy` (ALFRED's gen/layouts: an (N, 2) array of x, z)."""
+    path = Path(layouts_dir) / LAYOUT_FILE.format(n=int(scene_num))
+    if not path.is_file():
+        raise SceneError(f"{path}: no such file; expected ALFRED's layout of FloorPlan{scene_num} (ALFRED's "
+                         "gen/layouts folder, config key 'data.alfred_layouts')")
+    try:
+        xz = np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as e:
+        raise SceneError(f"{path}: not a NumPy array file ({e})") from None
+    if xz.ndim != 2 or xz.shape[1] != 2 or not len(xz) or not np.isfinite(xz).all():
+        raise SceneError(f"{path}: expected an (N, 2) array of finite reachable (x, z) positions, got shape "
+                         f"{xz.shape}")
+    return {(int(round(x / GRID)), int(round(z / GRID))) for x, z in xz}
+
+
+def near_reachable(reachable: set) -> set:
+    """Cells beside ALFRED's reachable positions that the experts also walk: each one's 8
+    neighbours and the ring around their bounding box (THOR's positions stop a cell short of most
+    walls). They are navigable where no rebuilt fixture stands."""
+    out = {(i + di, j + dj) for i, j in reachable for di in (-1, 0, 1) for dj in (-1, 0, 1)}
+    i0, i1 = min(i for i, _ in reachable) - 1, max(i for i, _ in reachable) + 1
+    j0, j1 = min(j for _, j in reachable) - 1, max(j for _, j in reachable) + 1
+    out |= {(i, j) for i in range(i0, i1 + 1) for j in (j0, j1)} | {(i, j) for i in (i0, i1) for j in range(j0, j1 + 1)}
+    return out - set(reachable)
+
+
+def _covered(fixtures: list[SceneObject], cells_xz: np.ndarray, clearance: float = CLEARANCE) -> np.ndarray:
+    """Which cell positions a fixture stands on (its footprint within `clearance`, its bottom below
+    the camera: something the agent would walk into)."""
+    hit = np.zeros(len(cells_xz), bool)
+    for o in fixtures:
+        if o.box[1] >= CAMERA_HEIGHT:
+            continue
+        x0, z0, x1, z1 = footprint(o)
+        dx = np.maximum(np.maximum(x0 - cells_xz[:, 0], cells_xz[:, 0] - x1), 0.0)
+        dz = np.maximum(np.maximum(z0 - cells_xz[:, 1], cells_xz[:, 1] - z1), 0.0)
+        hit |= dx * dx + dz * dz < clearance ** 2 if clearance > 0 else (dx == 0) & (dz == 0)
+    return hit
+
+
+def _blocks(free: np.ndarray, colour) -> list[tuple]:
+    """Structure boxes over the True cells of `free` (scene grid indices): runs along x merged
+    with equal runs in the next rows, so that a floor plan draws a few boxes, not hundreds."""
+    runs = []  # [i0, i1, j0, j1]
+    open_runs: dict = {}
+    for j in range(free.shape[1]):
+        row, now, i = free[:, j], {}, 0
+        while i < len(row):
+            if not row[i]:
+                i += 1
+                continue
+            k = i
+            while k + 1 < len(row) and row[k + 1]:
+                k += 1
+            run = open_runs.get((i, k))
+            if run is None:
+                run = [i, k, j, j]
+                runs.append(run)
+            run[3] = j
+            now[(i, k)] = run
+            i = k + 1
+        open_runs = now
+    return [((i0 - 0.5) * GRID + BLOCK_GAP, 0.0, (j0 - 0.5) * GRID + BLOCK_GAP, (i1 + 0.5) * GRID - BLOCK_GAP,
+             BLOCK_HEIGHT, (j1 + 0.5) * GRID - BLOCK_GAP, tuple(colour)) for i0, i1, j0, j1 in runs]
+
+
+def blocked_moves(scene: Scene) -> dict:
+    """The moves the floor plan refuses (a navigable cell and a heading whose next cell is not
+    navigable) and how many of them lead into a cell nothing visible covers: no fixture
+    (`_covered`), no structure block, no wall (cells on the room's edge are in the wall)."""
+    nav = scene.navigable
+    nx, nz = nav.shape
+    blocked, empty = 0, 0
+    targets = []
+    for i, j in np.argwhere(nav):
+        for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+            a, b = i + di, j + dj
+            if 0 <= a < nx and 0 <= b < nz and nav[a, b]:
+                continue
+            blocked += 1
+            if 0 < a < nx - 1 and 0 < b < nz - 1:
+                targets.append((a, b))
+    if targets:
+        xz = np.array(targets, float) * GRID
+        hit = _covered(scene.objects, xz)
+        for x0, _, z0, x1, _, z1, _ in scene.structure:
+            hit |= (xz[:, 0] >= x0) & (xz[:, 0] <= x1) & (xz[:, 1] >= z0) & (xz[:, 1] <= z1)
+        empty = int((~hit).sum())
+    return {"blocked": blocked, "empty_looking": empty}
+
+
+def build_floor_plan(evidence: FloorPlanEvidence, reachable: set | None = None) -> Scene:
+    """The Scene of one floor plan (fixtures only; pickupables come with each trajectory). With
+    `reachable` (ALFRED's reachable cells, `read_reachable`) the navigable cells come from it, the
+    training paths and the free cells beside it; without, from every trajectory's path."""
     n = evidence.scene_num
     evidence.resolve_sources()
-    if not evidence.cells:
-        raise SceneError(f"FloorPlan{n}: no trajectory poses to build it from")
-    cells_alfred = np.array(sorted(evidence.cells), float) * GRID
+    if reachable is None:
+        kept, beside = evidence.cells, set()
+    else:
+        kept = set(reachable).union(*(evidence.walked.get(s, set()) for s in CARVING_SPLITS))
+        beside = near_reachable(set(reachable)) - kept
+    if not kept:
+        raise SceneError(f"FloorPlan{n}: no reachable cells or trajectory poses to build it from")
+    cells_alfred = np.array(sorted(kept), float) * GRID
     fixtures = [o for o in (fit_fixture(f, cells_alfred) for f in evidence.fixtures.values()) if o is not None]
     _carve_basins(fixtures)
     _uncover(fixtures, sorted(evidence.targets, key=lambda t: (t[:3], t[3] or "")))
@@ -458,22 +578,43 @@ def build_floor_plan(evidence: FloorPlanEvidence) -> Scene:
         if o.object_type == "SinkBasin":  # ALFRED's `Sink|...|SinkBasin` stands in its Sink, where that is built
             sink = o.object_id.rsplit("|", 1)[0] if o.object_id.count("|") == 4 else None
             o.support = sink if sink in ids else None
-    xs = [cells_alfred[:, 0].min(), cells_alfred[:, 0].max()] + [v for o in fixtures for v in footprint(o)[0::2]]
-    zs = [cells_alfred[:, 1].min(), cells_alfred[:, 1].max()] + [v for o in fixtures for v in footprint(o)[1::2]]
-    ox = int(math.floor((min(xs) - MARGIN) / GRID))
-    oz = int(math.floor((min(zs) - MARGIN) / GRID))
-    width = GRID * math.ceil((max(xs) + MARGIN) / GRID - ox)
-    depth = GRID * math.ceil((max(zs) + MARGIN) / GRID - oz)
-    nav = np.zeros((int(round(width / GRID)) + 1, int(round(depth / GRID)) + 1), bool)
-    for i, j in evidence.cells:
-        nav[i - ox, j - oz] = True
+    beside = sorted(beside)
+    if beside:
+        free = ~_covered(fixtures, np.array(beside, float) * GRID, BESIDE_CLEARANCE)
+        kept = kept | {c for c, ok in zip(beside, free) if ok}
+    cells = np.array(sorted(kept))
+    # the walls pass through the cell centres one cell beyond the outermost navigable cell or fixture
+    prints = [footprint(o) for o in fixtures]
+    ox = min([int(cells[:, 0].min()) - 1] + [math.floor(p[0] / GRID) for p in prints])
+    oz = min([int(cells[:, 1].min()) - 1] + [math.floor(p[1] / GRID) for p in prints])
+    ex = max([int(cells[:, 0].max()) + 1] + [math.ceil(p[2] / GRID) for p in prints])
+    ez = max([int(cells[:, 1].max()) + 1] + [math.ceil(p[3] / GRID) for p in prints])
+    nav = np.zeros((ex - ox + 1, ez - oz + 1), bool)
+    nav[cells[:, 0] - ox, cells[:, 1] - oz] = True
     for o in fixtures:
         o.position = (o.position[0] - ox * GRID, o.position[1], o.position[2] - oz * GRID)
-    start = min(evidence.cells)
-    return Scene(scene_num=n, room_kind=room_kind(n), random_seed=0, width=width, depth=depth,
-                 wall_height=WALL_HEIGHT, navigable=nav, objects=fixtures, appearance=scene_appearance(n),
+    # a block on every inner cell the agent may not enter that no fixture covers, and that holds
+    # no object a plan acts on low enough for the block to hide it
+    inner = np.zeros_like(nav)
+    inner[1:-1, 1:-1] = True
+    grid_xz = np.argwhere(inner & ~nav)
+    free = np.zeros_like(nav)
+    if len(grid_xz):
+        open_ = ~_covered(fixtures, grid_xz * GRID)
+        free[grid_xz[open_, 0], grid_xz[open_, 1]] = True
+    for x, y, z, _ in evidence.targets:
+        if y < BLOCK_HEIGHT:
+            i, j = int(round(x / GRID)) - ox, int(round(z / GRID)) - oz
+            if 0 <= i < free.shape[0] and 0 <= j < free.shape[1]:
+                free[i, j] = False
+    appearance = scene_appearance(n)
+    colour = tuple(int(0.55 * c) for c in appearance.wall_colour)
+    start = min(map(tuple, cells.tolist()))
+    return Scene(scene_num=n, room_kind=room_kind(n), random_seed=0, width=GRID * (ex - ox), depth=GRID * (ez - oz),
+                 wall_height=WALL_HEIGHT, navigable=nav, objects=fixtures, appearance=appearance,
                  start_pose=AgentPose((start[0] - ox) * GRID, (start[1] - oz) * GRID, 0, 30),
-                 grid_origin=(ox, oz), slice_counts=dict(SLICE_COUNTS), any_receptacle=True)
+                 structure=_blocks(free, colour), grid_origin=(ox, oz), slice_counts=dict(SLICE_COUNTS),
+                 any_receptacle=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -516,13 +657,16 @@ def _receptacle_under(objs: list[SceneObject], x: float, y: float, z: float, ski
 
 def _open_what_the_plan_takes_from(scene: Scene, traj: dict) -> None:
     """A container the expert takes something from, or puts something in, before it ever opens
-    it was open at the start (ALFRED's scene record keeps no open states)."""
+    it, or an object it closes before it ever opens it (THOR's laptops start open), was open at
+    the start (ALFRED's scene record keeps no open states)."""
     by_id = {o.object_id: o for o in scene.objects}
     opened = set()
     for low in traj.get("plan", {}).get("low_actions", []):
         api = (low or {}).get("api_action") or {}
         action, oid = api.get("action"), api.get("objectId")
         if action in ("OpenObject", "CloseObject"):
+            if action == "CloseObject" and oid not in opened and oid in by_id and by_id[oid].cls.openable:
+                by_id[oid].is_open = True
             opened.add(oid)
             continue
         if action == "PickupObject":
@@ -656,7 +800,7 @@ def collect_evidence(root, splits: Iterable[str], scene_nums: Iterable[int] | No
                 progress.update(1)
             if split not in splits_for(num) or (wanted is not None and num not in wanted):
                 continue
-            out.setdefault(num, FloorPlanEvidence(num)).add(traj, str(path))
+            out.setdefault(num, FloorPlanEvidence(num)).add(traj, str(path), split)
     return out
 
 
@@ -730,7 +874,7 @@ def scene_num_of_task(task_dir: str) -> int | None:
     return int(tail) if tail.isdigit() else None
 
 
-__all__ = ["FloorPlanEvidence", "FloorPlans", "scene_num_of_task",
-           "build_floor_plan", "collect_evidence", "fit_fixture", "initial_state",
+__all__ = ["FloorPlanEvidence", "FloorPlans", "scene_num_of_task", "blocked_moves", "near_reachable",
+           "read_reachable", "build_floor_plan", "collect_evidence", "fit_fixture", "initial_state",
            "interaction_target", "iter_split_files", "load_floor_plan", "parse_object_id", "read_traj",
            "replay_poses", "scene_file", "scene_from_json", "scene_to_json", "splits_for", "AGENT_RADIUS"]
