@@ -11,6 +11,7 @@ not reach them is counted under the category of its first failing step (`failure
 from __future__ import annotations
 
 import hashlib
+import re
 import time
 from collections import Counter
 from pathlib import Path
@@ -110,6 +111,14 @@ def failure_category(error: str) -> str:
     e = error or ""
     if "the way ahead is blocked" in e:
         return "way ahead blocked"
+    if "horizon must stay" in e:
+        return "camera horizon limit"
+    for what in ("not pickupable", "not a receptacle", "not openable", "not toggleable", "not sliceable"):
+        if f"is {what}" in e:
+            return f"wrong object: {what}"
+    verb = re.search(r"cannot be (opened|closed|toggled|sliced|cleaned|heated|cooled)", e)
+    if verb:
+        return f"wrong object: cannot be {verb.group(1)}"
     if "out of reach" in e:
         return "out of reach"
     if "is full" in e:

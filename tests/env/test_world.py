@@ -16,6 +16,7 @@ from moca_jax.env import (Env, EnvError, SEEN_SCENES, UNSEEN_SCENES, World, gene
                           room_kind, scene_from_alfred, scene_to_alfred)
 from moca_jax.env import objects as cat
 from moca_jax.env.scene import AgentPose, SceneError, build_scene, footprint, new_object
+from moca_jax.env.grounded import failure_category
 from moca_jax.env.world import BAD_MASK
 
 from tests.env.conftest import make_kitchen_scene, the
@@ -53,13 +54,15 @@ def test_navigation_and_camera_limits(env):
     assert not info.success and "horizon" in info.error and w.agent.horizon == 60
     for _ in range(6):
         assert _act(env, "LookUp_15").success
-    assert w.agent.horizon == -30 and not _act(env, "LookUp_15").success
+    assert w.agent.horizon == -30
+    info = _act(env, "LookUp_15")
+    assert not info.success and failure_category(info.error) == "camera horizon limit"
     # walk into the counter: MoveAhead fails once blocked, and the pose does not change
     for _ in range(10):
         info = _act(env, "MoveAhead_25")
         if not info.success:
             break
-    assert not info.success and "blocked" in info.error
+    assert not info.success and "blocked" in info.error and failure_category(info.error) == "way ahead blocked"
     assert w.agent.x == start.x
 
 
@@ -68,7 +71,7 @@ def test_pickup_put_preconditions(env):
     counter = the(w, "CounterTop")
     apple = _face(env, "Apple")
     info = _act(env, "PickupObject", counter)
-    assert not info.success and "not pickupable" in info.error
+    assert not info.success and failure_category(info.error) == "wrong object: not pickupable"
     info = _act(env, "PutObject", counter)
     assert not info.success and "holds nothing" in info.error
     assert _act(env, "PickupObject", apple).success and w.held == apple and w.objects[apple].parent is None
@@ -76,7 +79,7 @@ def test_pickup_put_preconditions(env):
     info = _act(env, "PickupObject", mug)
     assert not info.success and "already holds" in info.error
     info = _act(env, "PutObject", the(w, "Knife"))
-    assert not info.success and "not a receptacle" in info.error
+    assert not info.success and failure_category(info.error) == "wrong object: not a receptacle"
     fridge = _face(env, "Fridge")
     info = _act(env, "PutObject", fridge)
     assert not info.success and "closed" in info.error
@@ -99,6 +102,8 @@ def test_open_close_toggle_slice_preconditions(env):
                                   ("SliceObject", apple, "Knife or ButterKnife")]:
         info = _act(env, action, target)
         assert not info.success and words in info.error, (action, info.error)
+        if words.startswith("cannot be"):  # the failure tables' name for it
+            assert failure_category(info.error) == f"wrong object: {words}", info.error
     micro = _face(env, "Microwave")
     info = _act(env, "CloseObject", micro)
     assert not info.success and "already closed" in info.error
