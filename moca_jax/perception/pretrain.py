@@ -226,7 +226,7 @@ def _unseen(cfg, frame_source, progress, eval_frames, eval_interactions, report)
         if eval_interactions is None and frame_source is None:
             eval_interactions = interaction_frames(cfg.data.root, UNSEEN_SPLIT, max_frames=p.eval_max_frames,
                                                    frame_size=cfg.env.frame_size, splits_file=cfg.data.splits_file,
-                                                   seed=cfg.data.sim_seed)
+                                                   seed=cfg.data.sim_seed, frame_source=config_frame_source(cfg))
     except Exception as e:  # no unseen split: report without it
         report["unseen_error"] = str(e)
     return eval_frames, eval_interactions

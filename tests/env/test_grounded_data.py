@@ -125,3 +125,19 @@ def test_expert_evaluation_counts_the_dropped_episodes_as_failures(grounded, alf
     wd = res["with_dropped"]
     assert (wd["complete"], wd["episodes"], wd["dropped_episodes"], wd["success_rate"]) == (True, 12, 3, 0.75)
     assert wd["plw_success_rate"] == pytest.approx(3 * 64 / (3 * 64 + 3 * 26), rel=1e-5)
+
+
+def test_a_segmenter_report_reads_the_grounded_roots_interactions(grounded):
+    # the report's masks at the experts' interactions: those frames are rendered on the rebuilt
+    # floor plans too (they were asked of the simulator's own scenes, which refused ALFRED's)
+    from moca_jax.config import load_config
+    from moca_jax.perception.pretrain import _unseen
+
+    out, _ = grounded
+    cfg = load_config("configs/alfred_cpu.py")
+    cfg.data.root, cfg.perception.eval_max_frames = str(out), 4
+    report: dict = {}
+    frames, interactions = _unseen(cfg, None, False, None, None, report)
+    assert "unseen_error" not in report, report
+    assert len(frames) == 4 and 1 <= len(interactions) <= 4
+    assert all((i.frame.instances == i.target).any() for i in interactions)
