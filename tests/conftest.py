@@ -51,9 +51,13 @@ def _alfred_archive() -> Path | None:
 
 
 def _layouts_archive() -> Path | None:
-    """ALFRED's gen/layouts archive: $MOCA_ALFRED_LAYOUTS_ARCHIVE or ../shared/alfred beside the checkout."""
-    env = os.environ.get("MOCA_ALFRED_LAYOUTS_ARCHIVE")
-    for path in ([Path(env)] if env else []) + [REPO.parent / "shared" / "alfred" / "alfred_layouts.tar.xz"]:
+    """ALFRED's gen/layouts archive: $MOCA_ALFRED_LAYOUTS_ARCHIVE, beside the json archive, or
+    ../shared/alfred beside the checkout."""
+    env, json_archive = os.environ.get("MOCA_ALFRED_LAYOUTS_ARCHIVE"), _alfred_archive()
+    candidates = [Path(env)] if env else []
+    if json_archive is not None:
+        candidates.append(json_archive.parent / "alfred_layouts.tar.xz")
+    for path in candidates + [REPO.parent / "shared" / "alfred" / "alfred_layouts.tar.xz"]:
         if path.is_file():
             return path
     return None
