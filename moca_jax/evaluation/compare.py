@@ -33,7 +33,7 @@ from typing import Sequence
 
 from moca_jax.evaluation.failures import END_REASONS
 from moca_jax.evaluation.runner import META_FILE
-from moca_jax.evaluation.store import ResultsLogError, SplitLogs, log_names
+from moca_jax.evaluation.store import ResultsLogError, load_finished, log_names
 from moca_jax.intervals import paired_proportion_difference_interval
 from moca_jax.util import format_table, write_json
 
@@ -114,12 +114,9 @@ class Comparison:
 
 def _load(eval_dir: Path, name: str) -> dict[tuple, dict]:
     try:
-        records = SplitLogs(eval_dir, name).load()
+        return load_finished(eval_dir, name)
     except ResultsLogError as e:
         raise CompareError(str(e)) from None
-    if not records:
-        raise CompareError(f"{eval_dir}: no episodes in {name}.jsonl (name a split this evaluation ran)")
-    return records
 
 
 def _load_side(dirs: Sequence[Path], name: str) -> dict[tuple, dict]:

@@ -26,7 +26,7 @@ from typing import Iterable, Mapping, Sequence
 from moca_jax.alfred_spec import INTERACT_ACTIONS, NAV_ACTIONS, TASK_TYPES
 from moca_jax.env.grounded import failure_category
 from moca_jax.evaluation import metrics
-from moca_jax.evaluation.store import ResultsLogError, SplitLogs, log_names
+from moca_jax.evaluation.store import ResultsLogError, load_finished, log_names
 from moca_jax.util import format_table, plural, write_json
 
 FAILURES_FILE = "failures.md"
@@ -183,11 +183,9 @@ def failure_summaries(eval_dir: str | Path, splits: Sequence[str] = ()) -> dict[
     out = {}
     for name in names:
         try:
-            records = SplitLogs(eval_dir, name).load()
+            records = load_finished(eval_dir, name)
         except ResultsLogError as e:
             raise FailuresError(str(e)) from None
-        if not records:
-            raise FailuresError(f"{eval_dir}: no episodes in {name}.jsonl (name a split this evaluation ran)")
         out[name] = failure_summary(r for _, r in sorted(records.items()))
     if not out:
         raise FailuresError(f"{eval_dir}: no episode logs (<split>.jsonl)")

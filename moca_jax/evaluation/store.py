@@ -79,6 +79,15 @@ def log_names(eval_dir: str | os.PathLike) -> list[str]:
     return sorted(n for n in names if ".part" not in n)
 
 
+def load_finished(eval_dir: str | os.PathLike, name: str) -> dict[tuple, dict]:
+    """The records of log `name` of a finished evaluation, for the tools that read one (compare,
+    failures): ResultsLogError when its files cannot be read or hold no episode."""
+    records = SplitLogs(eval_dir, name).load()
+    if not records:
+        raise ResultsLogError(f"{eval_dir}: no episodes in {name}.jsonl (name a split this evaluation ran)")
+    return records
+
+
 class SplitLogs:
     """The result files of one split (`name` = `<split>` or `<split>.subgoals`) in `out_dir`:
     `<name>.jsonl` and any `<name>.part<i>.jsonl`; `writer(i)` is process i's file."""
