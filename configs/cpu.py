@@ -46,4 +46,10 @@ def get_config() -> Config:
     cfg.perception.segmenter_max_frames = 20000
     cfg.perception.region_hidden = 384
     cfg.perception.region_steps = 12000
+    # Among the detections of the class looked for, those scoring within 0.3 of the best count as
+    # tied, and the largest of them is taken (quick.py's `eval.tie_break=area`): a learned
+    # generator's scores are estimates, and the oracle's, all 1.0, are unaffected. Chosen with the
+    # expert's actions behind learned masks on a tuning split of other trajectories (seed 7;
+    # docs/results.md, "Learned perception"): 0, 0.1, 0.2, 0.3, 0.5 tried.
+    cfg.eval.tie_margin = 0.3
     return cfg

@@ -36,4 +36,7 @@ def get_config() -> Config:
     cfg.perception.segmenter_max_frames = 1500
     cfg.perception.region_hidden = 256
     cfg.perception.region_steps = 8000
+    # Among the detections of the class looked for, only equal scores tie, as the kept runs were
+    # evaluated (cpu.py: scores within 0.3 of the best)
+    cfg.eval.tie_margin = 0.0
     return cfg

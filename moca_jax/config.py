@@ -305,6 +305,9 @@ class EvalConfig:
     # Order among detections of equal score (moca_jax.agent.ocl): 'first' = the generator's
     # order (MOCA's argmax), 'area' = the largest mask (oracle instances all score 1.0).
     tie_break: str = "first"
+    # Scores within tie_margin of the best count as tied (0 = equal scores only): a learned
+    # generator's scores are estimates, and among near-equal ones tie_break decides.
+    tie_margin: float = 0.0
     # The class OCL looks for (moca_jax.agent.ocl.choose_class): 'argmax' = the IPM's most probable
     # class (MOCA); 'visible' = its most probable class among those the mask generator detects.
     class_choice: str = "argmax"
@@ -511,7 +514,7 @@ LATER_KEYS: dict[str, Any] = {"model.matmul_dtype": "float32", "perception.mode"
                               "perception.region_balance": 0.5, "perception.region_secondary": 0.1,
                               "perception.region_min_pixels": 4, "perception.region_augment": 0.5,
                               "train.tensorboard": False, "train.loss_norm": "batch", "train.best_by": "loss",
-                              "eval.mask_shape": "instance", "eval.class_choice": "argmax",
+                              "eval.mask_shape": "instance", "eval.class_choice": "argmax", "eval.tie_margin": 0.0,
                               "data.max_valid_annotations": 0,
                               "data.length_grouping": 0, "data.alfred_root": "", "data.alfred_layouts": "",
                               "data.alfred_trajectories": {"train": 0, "valid_seen": 0, "valid_unseen": 0}}
@@ -544,6 +547,9 @@ def validate(cfg: Config) -> None:
         value = getattr(getattr(cfg, section), leaf)
         if not 0.0 <= value < 1.0:
             raise ConfigError(f"config key {key!r} must be in [0, 1), got {value!r}")
+    if not 0.0 <= cfg.eval.tie_margin <= 1.0:
+        raise ConfigError(f"config key 'eval.tie_margin' must be in [0, 1] (a score difference), "
+                          f"got {cfg.eval.tie_margin!r}")
     if cfg.data.source == "alfred_grounded":
         if not cfg.data.alfred_root:
             raise ConfigError("config key 'data.alfred_root' is empty; data.source='alfred_grounded' needs ALFRED's "

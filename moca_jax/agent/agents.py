@@ -137,9 +137,9 @@ class OCLExpertAgent(PerEpisodeAgent):
     rate is the ceiling that mask generator and instance association put on a model agent."""
 
     def __init__(self, mask_generator: Callable, *, ia: bool = True, tie_break: str = "first",
-                 mask_shape: str = "instance"):
+                 mask_shape: str = "instance", tie_margin: float = 0.0):
         self.mask_generator, self.ia_on, self.tie_break = mask_generator, ia, tie_break
-        self.mask_shape = mask_shape
+        self.mask_shape, self.tie_margin = mask_shape, tie_margin
 
     def begin(self, episodes, observations):
         self.episodes = list(episodes)
@@ -163,7 +163,7 @@ class OCLExpertAgent(PerEpisodeAgent):
             decision.pred_class = class_id(class_label_from_object_id(target))
             chosen, self.ia[i] = select_instance(self.mask_generator(obs), decision.pred_class,
                                                  self.ia[i], ia=self.ia_on, tie_break=self.tie_break,
-                                                 mask_shape=self.mask_shape)
+                                                 mask_shape=self.mask_shape, tie_margin=self.tie_margin)
             decision.no_instance = chosen is None
             decision.mask = (empty_mask(_frame_hw(obs)) if chosen is None
                              else shaped_mask(chosen.mask, self.mask_shape))
@@ -224,7 +224,7 @@ GO = -1  # prev_action id of the first step: the learned `go` vector (contracts 
 class ModelAgent:
     """MOCA's inference: greedy action, OE, and OCL + IA at interactions.
 
-    `eval_cfg` is the EvalConfig (oe, oe_epsilon, oe_feed, ia, tie_break, class_choice,
+    `eval_cfg` is the EvalConfig (oe, oe_epsilon, oe_feed, ia, tie_break, tie_margin, class_choice,
     mask_shape, mask_threshold); `ocl` is
     model.ocl; `mask_generator(obs) -> list[Detection]`; `oe_feed` may be overridden (the
     subgoal evaluation feeds the executed action, as eval_subgoals.py does).
@@ -303,7 +303,7 @@ class ModelAgent:
             pred_class = choose_class(out.class_logits[i], detections, self.cfg.class_choice)
             chosen, self.ia[i] = select_instance(detections, pred_class, self.ia[i], ia=self.cfg.ia,
                                                  tie_break=self.cfg.tie_break,
-                                                 mask_shape=self.cfg.mask_shape)
+                                                 mask_shape=self.cfg.mask_shape, tie_margin=self.cfg.tie_margin)
             decision.pred_class = pred_class
             if chosen is None:
                 decision.no_instance = True

@@ -20,6 +20,11 @@ nearest, most visible instance. Measured on the quick data with oracle instances
 own actions with OCL (gold class) + IA complete 74 % of the training tasks with 'first' and
 85 % with 'area'.
 
+`eval.tie_margin` widens a tie to every score within that margin of the best (0 = equal scores
+only, MOCA's argmax). The oracle's scores are all 1.0 whatever the margin; a learned generator's
+are estimates, two cabinets at 0.81 and 0.78 are about equally likely to be cabinets, and
+without a margin 'area' would never act on its masks.
+
 The mask handed to the env (`eval.mask_shape`): 'instance' = the detection's pixels; 'box' =
 the bounding box of its pixels, what MOCA hands over: torchvision's Mask R-CNN pastes soft masks
 that are non-zero over about their whole box, ALFRED's va_interact takes np.nonzero of them,
@@ -100,13 +105,14 @@ def shaped_mask(mask: np.ndarray, mask_shape: str = "instance") -> np.ndarray:
 
 
 def select_instance(detections: Sequence[DetectionLike], pred_class: int, state: IAState,
-                    ia: bool = True, tie_break: str = "first",
-                    mask_shape: str = "instance") -> tuple[DetectionLike | None, IAState]:
+                    ia: bool = True, tie_break: str = "first", mask_shape: str = "instance",
+                    tie_margin: float = 0.0) -> tuple[DetectionLike | None, IAState]:
     """The detection to interact with for `pred_class`, and the updated IA state; the env gets
     `shaped_mask(chosen.mask, mask_shape)`, whose centre IA keeps and whose area 'area' ranks.
 
     Returns (None, state unchanged) when no detection has that class. `tie_break` orders
-    candidates of equal score: 'area' (largest mask first) or 'first' (the generator's order).
+    candidates whose scores are within `tie_margin` of the best: 'area' (largest mask first) or
+    'first' (the generator's order).
     """
     if tie_break not in TIE_BREAKS:
         raise ValueError(f"eval.tie_break is {tie_break!r}; expected one of {', '.join(TIE_BREAKS)}")
@@ -117,12 +123,12 @@ def select_instance(detections: Sequence[DetectionLike], pred_class: int, state:
         return None, state
     masks = [shaped_mask(d.mask, mask_shape) for d in candidates]
     if not ia or state.prev_class != pred_class:
-        # highest confidence first; a stable sort keeps the generator's order among full ties
-        if tie_break == "area":
-            area = [int(np.count_nonzero(m)) for m in masks]
-            key = lambda i: (-float(candidates[i].score), -area[i])
-        else:
-            key = lambda i: -float(candidates[i].score)
+        # the tied (within the margin of the best score), then the tie-break, then the score;
+        # min() keeps the generator's order among full ties
+        scores = [float(d.score) for d in candidates]
+        top = max(scores)
+        area = ([int(np.count_nonzero(m)) for m in masks] if tie_break == "area" else [0] * len(masks))
+        key = lambda i: (scores[i] < top - tie_margin, -area[i], -scores[i])
         best = min(range(len(candidates)), key=key)
         center = mask_center(masks[best])
     else:

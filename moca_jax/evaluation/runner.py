@@ -165,7 +165,8 @@ def build_agent(kind: str, cfg: Config, *, run_dir: str | None = None, which: st
         from moca_jax.agent.policy import make_mask_generator
 
         return OCLExpertAgent(make_mask_generator(cfg.eval, cfg), ia=cfg.eval.ia,
-                              tie_break=cfg.eval.tie_break, mask_shape=cfg.eval.mask_shape)
+                              tie_break=cfg.eval.tie_break, mask_shape=cfg.eval.mask_shape,
+                              tie_margin=cfg.eval.tie_margin)
     if kind == "random":
         return RandomAgent(seed=cfg.train.seed)
     if kind == "model":

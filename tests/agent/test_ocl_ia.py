@@ -115,6 +115,32 @@ def test_tie_break_area_takes_the_largest_of_equal_scores_first_keeps_generator_
         select_instance([small], 5, IAState(), tie_break="biggest")
 
 
+def test_tie_margin_counts_near_equal_scores_as_tied():
+    small = Det(5, _make_box(0, 2, 0, 2), 0.81)  # a learned generator's scores: estimates
+    large = Det(5, _make_box(8, 18, 8, 18), 0.78)
+    far = Det(5, _make_box(0, 20, 0, 20), 0.40)  # largest of all, but well below the best
+    dets = [small, large, far]
+    # no margin: only equal scores tie, so the best score wins whatever the areas
+    assert select_instance(dets, 5, IAState(), tie_break="area")[0] is small
+    assert select_instance(dets, 5, IAState(), tie_break="area", tie_margin=0.05)[0] is large
+    assert select_instance(dets, 5, IAState(), tie_break="area", tie_margin=0.5)[0] is far
+    # with 'first' the generator's order decides among the tied, so the margin changes nothing here
+    assert select_instance(dets, 5, IAState(), tie_break="first", tie_margin=0.5)[0] is small
+    # the same class again: IA's nearest centre, whatever the margin
+    _, state = select_instance(dets, 5, IAState(), tie_break="area", tie_margin=0.05)
+    near = Det(5, _make_box(1, 3, 1, 3), 0.1)
+    assert select_instance([large, near], 5, IAState(5, np.array([1.5, 1.5])), tie_break="area",
+                           tie_margin=0.05)[0] is near
+
+
+def test_the_config_refuses_a_tie_margin_outside_0_1():
+    from moca_jax.config import Config, ConfigError
+
+    with pytest.raises(ConfigError, match="eval.tie_margin"):
+        Config().replace("eval.tie_margin=1.5")
+    assert Config().replace("eval.tie_margin=0.3").eval.tie_margin == 0.3
+
+
 def test_mask_shape_box_hands_over_the_box_and_picks_other_objects():
     """MOCA hands the env a Mask R-CNN soft mask, non-zero over about the detection's box
     (`eval.mask_shape=box`). On a hand-built frame a diagonal knife on a countertop: its
