@@ -18,6 +18,10 @@ dropped trajectories.
 
     python train.py --config configs/alfred_full.py --set data.alfred_root=/path/to/json_2.1.0
     python evaluate.py --run runs/alfred_full --split valid_seen --split valid_unseen
+
+Measured (2026-12-25, 2-core AMD EPYC; docs/results.md, "The full run"): 27.20 / 13.15 % Task SR
+on valid_seen / valid_unseen, every annotation counted (MOCA's paper: 25.85 / 5.36 with learned
+perception in AI2-THOR); data and features 24 min, training about 2 h 12 min.
 """
 
 from pathlib import Path
