@@ -127,7 +127,6 @@ def test_tie_margin_counts_near_equal_scores_as_tied():
     # with 'first' the generator's order decides among the tied, so the margin changes nothing here
     assert select_instance(dets, 5, IAState(), tie_break="first", tie_margin=0.5)[0] is small
     # the same class again: IA's nearest centre, whatever the margin
-    _, state = select_instance(dets, 5, IAState(), tie_break="area", tie_margin=0.05)
     near = Det(5, _make_box(1, 3, 1, 3), 0.1)
     assert select_instance([large, near], 5, IAState(5, np.array([1.5, 1.5])), tie_break="area",
                            tie_margin=0.05)[0] is near
