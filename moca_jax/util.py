@@ -13,6 +13,8 @@ the data, perception, training, evaluation, the sweeps and the benchmarks all sh
   sweep's worker), at most one plain line every `LOG_INTERVAL_S` seconds, and the final state.
 - `exit_with_parent()`: called in a worker process (a pool's initializer), ends it as soon as its
   parent dies, so a parent killed with SIGKILL leaves no worker behind.
+- `reexec_with_huge_pages()`: called first by the command-line scripts; restarts the process once
+  with glibc's malloc asked for transparent huge pages (see there why).
 """
 
 from __future__ import annotations
@@ -232,5 +234,50 @@ def exit_with_parent() -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
+# ----------------------------------------------------------------------------------------------
+# process setup
+
+HUGE_PAGES_ENV = "MOCA_JAX_HUGE_PAGES"  # "0": keep glibc's default allocator
+HUGE_PAGES_TUNABLE = "glibc.malloc.hugetlb=1"
+_THP_SETTING = Path("/sys/kernel/mm/transparent_hugepage/enabled")
+
+
+def huge_pages_wanted(environ=os.environ, thp_setting: Path = _THP_SETTING) -> bool:
+    """Whether `reexec_with_huge_pages` would restart: on Linux with glibc, transparent huge pages
+    not switched off, the tunable not already set, and `MOCA_JAX_HUGE_PAGES` not "0"."""
+    if environ.get(HUGE_PAGES_ENV, "1") == "0" or not sys.platform.startswith("linux"):
+        return False
+    if "glibc.malloc.hugetlb" in environ.get("GLIBC_TUNABLES", ""):
+        return False  # already set (by us before the restart, or by the user)
+    import platform
+
+    if platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        return "[never]" not in thp_setting.read_text()
+    except OSError:
+        return False
+
+
+def reexec_with_huge_pages() -> None:
+    """Restart this process once with `GLIBC_TUNABLES=glibc.malloc.hugetlb=1`, if it is wanted.
+
+    XLA on the CPU allocates every execution's temporary buffers afresh (about 100 MB for
+    cpu.py's train step), and glibc serves blocks that large with a new mmap each time, so
+    every step faults in some 25,000 zeroed 4 KiB pages: half a core spent in the kernel, and
+    the core the batch-preparing thread needs. With the tunable, glibc asks for transparent
+    huge pages (2 MiB) instead: 400 faults per step, and the training loop runs about 1.3x
+    faster (`python -m moca_jax.bench loop`). glibc reads tunables only when a process starts,
+    hence the restart; older glibc ignores the tunable. `MOCA_JAX_HUGE_PAGES=0` turns it off."""
+    if not huge_pages_wanted():
+        return
+    tunables = os.environ.get("GLIBC_TUNABLES", "")
+    os.environ["GLIBC_TUNABLES"] = f"{tunables}:{HUGE_PAGES_TUNABLE}" if tunables else HUGE_PAGES_TUNABLE
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, [sys.executable, *sys.orig_argv[1:]])
+
+
 __all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "copy_file", "file_digest", "format_table",
-           "plural", "progress_bar", "exit_with_parent", "LOG_INTERVAL_S"]
+           "plural", "progress_bar", "exit_with_parent", "LOG_INTERVAL_S",
+           "reexec_with_huge_pages", "huge_pages_wanted", "HUGE_PAGES_ENV"]

@@ -2,6 +2,7 @@
 
 import io
 import json
+import os
 
 import pytest
 
@@ -69,3 +70,33 @@ def test_progress_bar_is_live_in_a_terminal():
     bar.update(2)
     bar.close()
     assert type(bar) is util.tqdm and "\r" in out.getvalue()
+
+
+def test_huge_pages_are_wanted_only_where_they_can_be_had(tmp_path):
+    thp = tmp_path / "enabled"
+    thp.write_text("always [madvise] never\n")
+    import platform
+    import sys
+
+    on_glibc = sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
+    assert util.huge_pages_wanted({}, thp) is on_glibc
+    assert not util.huge_pages_wanted({"MOCA_JAX_HUGE_PAGES": "0"}, thp)
+    assert not util.huge_pages_wanted({"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}, thp)  # restarted already
+    thp.write_text("always madvise [never]\n")
+    assert not util.huge_pages_wanted({}, thp)
+    assert not util.huge_pages_wanted({}, tmp_path / "missing")
+
+
+def test_the_restart_keeps_the_command_line_and_other_tunables():
+    import subprocess
+    import sys
+
+    if not util.huge_pages_wanted({}):
+        pytest.skip("no glibc with transparent huge pages here")
+    code = ("import os, sys; from moca_jax.util import reexec_with_huge_pages; reexec_with_huge_pages(); "
+            "print(os.environ['GLIBC_TUNABLES'], sys.argv[1:])")
+    env = {k: v for k, v in os.environ.items() if k != util.HUGE_PAGES_ENV}
+    env["GLIBC_TUNABLES"] = "glibc.malloc.arena_max=2"
+    out = subprocess.run([sys.executable, "-c", code, "a", "--b"], env=env, capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "glibc.malloc.arena_max=2:glibc.malloc.hugetlb=1 ['a', '--b']"

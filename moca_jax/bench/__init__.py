@@ -25,6 +25,8 @@ BENCHMARKS: dict[str, str] = {
     "agent": "agent step latency (encoder + decoder + OCL)",
     "eval": "evaluation episodes per minute, 1 and N episodes in lockstep",
     "data": "pp numericalisation (cold, cached), batch collation, distinct batch shapes per epoch",
+    "loop": "training loop on a config's own data (built if missing): steps/s, cores, page faults, "
+            "glibc's allocator against huge pages",
 }
 
 

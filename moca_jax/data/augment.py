@@ -277,9 +277,14 @@ def imagenet_policy(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return apply_subpolicy(_check(img), int(rng.integers(len(IMAGENET_POLICY))), rng)
 
 
+def swap_order(rng: np.random.Generator) -> np.ndarray:
+    """(3,) the channel order `color_swap` draws: a uniform permutation, identity included."""
+    return rng.permutation(3)
+
+
 def color_swap(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """A uniformly drawn permutation of the RGB channels (identity included)."""
-    return np.ascontiguousarray(_check(img)[..., rng.permutation(3)])
+    return np.ascontiguousarray(_check(img)[..., swap_order(rng)])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -315,9 +320,23 @@ def augment_frames(frames_NHW3: np.ndarray, variant: str, *, seed: int, trajecto
                      for i, f in enumerate(frames_NHW3)])
 
 
+def channel_orders(n: int, variant: str, *, seed: int, trajectory: str, start: int = 0) -> np.ndarray | None:
+    """(n, 3) the channel order of each of `augment_frames`' frames where the variant only
+    reorders the RGB channels (frame i's augmented channel c is the original's channel
+    `orders[i, c]`): 'orig' the identity, 'colorswapK' `color_swap`'s draws; None for
+    'autoaugK'. What an encoder of per-channel sums needs instead of the augmented frames."""
+    check_variant(variant)
+    if variant == "orig":
+        return np.tile(np.arange(3), (n, 1))
+    if variant.startswith("colorswap"):
+        return np.array([swap_order(frame_rng(seed, trajectory, variant, start + i)) for i in range(n)],
+                        np.intp).reshape(n, 3)
+    return None
+
+
 __all__ = [
     "FILL", "frame_rng", "invert", "posterize", "solarize", "autocontrast", "equalize", "color",
     "contrast", "brightness", "sharpness", "shear_x", "shear_y", "translate_x", "translate_y",
-    "rotate", "OPERATIONS", "IMAGENET_POLICY", "apply_subpolicy", "imagenet_policy", "color_swap",
-    "check_variant", "augment_frame", "augment_frames",
+    "rotate", "OPERATIONS", "IMAGENET_POLICY", "apply_subpolicy", "imagenet_policy", "swap_order", "color_swap",
+    "check_variant", "augment_frame", "augment_frames", "channel_orders",
 ]

@@ -7,7 +7,8 @@ up to `time_buckets` / `lang_buckets` (empty = the batch maximum, MOCA's padding
 softmaxes and the losses end at the batch's longest real sequence, so buckets change only the
 compiled shapes), filler rows
 (`sample_valid=False`, all zeros, every length 0) complete a short batch so every batch has the
-same B. Features are memory-mapped (`<traj_dir>/features/<variant>.npy`) and cast to float32
+same B. What a batch needs of each pp record is parsed once and kept (`Collator.record`: small
+arrays, about 1 KB per annotation). Features are memory-mapped (`<traj_dir>/features/<variant>.npy`) and cast to float32
 row by row, so only the batch is ever in memory (`moca_jax.data.features.FeatureStore`).
 
 `Batches` orders the samples: a permutation drawn from (seed, epoch) alone (with
@@ -174,6 +175,7 @@ class Collator:
         self.frame_size = frame_size
         self.feature_shape = feature_shape  # (h, w, C); None = taken from the first sample
         self.vocab_hash = vocab_hash  # if given, records made with another vocabulary are an error
+        self._records: dict[Path, dict] = {}  # pp path -> `record(sample)`
 
     @classmethod
     def from_config(cls, cfg, vocab_hash: str | None = None) -> "Collator":
@@ -198,12 +200,8 @@ class Collator:
         first = read_features(samples[0].traj_dir, samples[0].variant, samples[0].length, self.feature_shape)
         shape = tuple(first.shape[1:])  # every row of a batch must have the same (h, w, C)
         feats = [first] + [read_features(s.traj_dir, s.variant, s.length, shape) for s in samples[1:]]
-        nums = [load_pp(s.pp, self.vocab_hash)["num"] for s in samples]
-        for s, num in zip(samples, nums):
-            if (len(num["action_low"]), len(num["lang_goal"]), sum(map(len, num["lang_instr"]))) != \
-                    (s.length, s.goal_len, s.instr_len):
-                raise DataError(f"{s.pp}: record lengths differ from the pp index; rerun preprocessing")
-        out = language_batch(nums, self.lang_buckets, B)
+        records = [self.record(s) for s in samples]
+        out = language_batch(records, self.lang_buckets, B)
         out.update({
             "frames": np.zeros((B, T, *shape), np.float32),
             "actions": np.zeros((B, T), np.int32), "length": np.zeros(B, np.int32),
@@ -213,23 +211,48 @@ class Collator:
         })
         if self.mask_size:
             out["masks"] = np.zeros((B, T, self.mask_size, self.mask_size), bool)
-        for i, (s, f, num) in enumerate(zip(samples, feats, nums)):
+        for i, (s, f, rec) in enumerate(zip(samples, feats, records)):
             n = s.length
             out["frames"][i, :n] = f  # float16 -> float32 here, one batch row at a time
-            out["actions"][i, :n] = num["action_low"]
+            out["actions"][i, :n] = rec["action_low"]
             out["length"][i] = n
-            out["interact"][i, :n] = num["valid_interact"]
-            out["classes"][i, :n] = num["action_class"]
-            out["subgoal"][i, :n] = num["subgoal"]
-            out["progress"][i, :n] = num["progress"]
+            out["interact"][i, :n] = rec["valid_interact"]
+            out["classes"][i, :n] = rec["action_class"]
+            out["subgoal"][i, :n] = rec["subgoal"]
+            out["progress"][i, :n] = rec["progress"]
             out["sample_valid"][i] = True
             if self.mask_size:
-                for t, m in enumerate(num["mask"]):
-                    if m is not None:
-                        out["masks"][i, t] = self._mask(m, s.pp, t)
+                out["masks"][i, rec["mask_steps"]] = rec["masks"]
         if self.mask_size:
             out.update(mask_targets(out["interact"], out["masks"]))
         return out
+
+    def record(self, s: Sample) -> dict:
+        """What a batch takes from `s`'s pp record, read and checked once, then kept: parsing the
+        JSON was half of a batch's preparation, every epoch again. Arrays, not lists; with
+        `mask_size`, the gold masks decoded at that size."""
+        rec = self._records.get(s.pp)
+        if rec is not None:
+            return rec
+        num = load_pp(s.pp, self.vocab_hash)["num"]
+        if (len(num["action_low"]), len(num["lang_goal"]), sum(map(len, num["lang_instr"]))) != \
+                (s.length, s.goal_len, s.instr_len):
+            raise DataError(f"{s.pp}: record lengths differ from the pp index; rerun preprocessing")
+        rec = {"lang_goal": np.asarray(num["lang_goal"], np.int32),
+               "lang_instr": [np.asarray([w for sent in num["lang_instr"] for w in sent], np.int32)],
+               "action_low": np.asarray(num["action_low"], np.int32),
+               "valid_interact": np.asarray(num["valid_interact"], bool),
+               "action_class": np.asarray(num["action_class"], np.int32),
+               "subgoal": np.asarray(num["subgoal"], np.float32),
+               "progress": np.asarray(num["progress"], np.float32)}
+        if self.mask_size:
+            steps = [t for t, m in enumerate(num["mask"]) if m is not None]
+            rec["mask_steps"] = np.asarray(steps, np.int64)
+            rec["masks"] = np.zeros((len(steps), self.mask_size, self.mask_size), bool)
+            for j, t in enumerate(steps):
+                rec["masks"][j] = self._mask(num["mask"][t], s.pp, t)
+        self._records[s.pp] = rec
+        return rec
 
     def _mask(self, m, source: Path, t: int) -> np.ndarray:
         mask = rle.decode(m, self.frame_size, where=f"{source}: num.mask[{t}]")

@@ -50,12 +50,25 @@ def trial_name(split: str, index: int, seed: int) -> str:
     return trajlib.trial_id("sim", split, index, seed)
 
 
+def existing_trials(out: Path, split: str) -> dict[str, list[Path]]:
+    """Every `<task_dir>/<trial>/traj_data.json` of `split` on disk, by trial folder name: one
+    listing of the split (a glob per trajectory would list every task folder again)."""
+    found: dict[str, list[Path]] = {}
+    for f in sorted((out / split).glob(f"*/*/{TRAJ_FILE}")):
+        found.setdefault(f.parent.name, []).append(f)
+    return found
+
+
 def find_existing(out: Path, split: str, index: int, seed: int,
-                  frame_size: int = spec.FRAME_SIZE) -> str | None:
-    """`<task_dir>/<trial>` of a complete, valid trajectory already on disk, else None."""
+                  frame_size: int = spec.FRAME_SIZE,
+                  on_disk: dict[str, list[Path]] | None = None) -> str | None:
+    """`<task_dir>/<trial>` of a complete, valid trajectory already on disk, else None.
+    `on_disk`: `existing_trials(out, split)`, when many trajectories are looked up."""
     trial = trial_name(split, index, seed)
+    if on_disk is None:
+        on_disk = {trial: sorted((out / split).glob(f"*/{trial}/{TRAJ_FILE}"))}
     found = None
-    for f in sorted((out / split).glob(f"*/{trial}/{TRAJ_FILE}")):
+    for f in on_disk.get(trial, []):
         if found is None and _valid_existing(f, frame_size):
             found = f"{f.parent.parent.name}/{trial}"
         else:  # broken, or made by another simulator version: it is replaced
@@ -119,8 +132,9 @@ def generate_dataset(out_dir, counts: dict[str, int], seed: int, workers: int = 
     locations: dict[tuple[str, int], str] = {}
     todo = []
     for split, n in counts.items():
+        on_disk = existing_trials(out, split)
         for i in range(n):
-            rel = find_existing(out, split, i, seed, frame_size)
+            rel = find_existing(out, split, i, seed, frame_size, on_disk)
             if rel is None:
                 todo.append((str(out), split, i, seed, frame_size))
             else:

@@ -15,7 +15,9 @@ encoder runs on the current one. An encoder that runs on the host (`runs_on_host
 and the predicted features, NumPy and OpenCV, one core each) is instead run in `processes`
 spawned processes (default: one per core, at most 8), each replaying, encoding and writing
 whole trajectories with its own copy of the config's encoder; the ResNet runs in XLA, whose
-threads already take every core.
+threads already take every core. An encoder with `encode_variants` (the semantic one) is
+handed a trajectory's frames once and makes its variants itself (their class channels are the
+same; a colour-swapped frame's cell colours are the original's, reordered).
 
 ALFRED's frames are not re-rendered: with `raw_images=True` they are read from the full
 release's `<traj>/raw_images/*.jpg` (`frames.raw_image_frames`, the rows convert-feat picks),
@@ -201,14 +203,14 @@ def extract_features(cfg, root: str | os.PathLike | None = None, splits: Sequenc
                 if i + workers < len(jobs):
                     pending.append(pool.submit(prepare, jobs[i + workers]))
                 try:
-                    variants = future.result()
+                    prepared = future.result()
                 except schema.DataError as e:  # FeatureError included
                     if not raw_images:
                         raise
                     errors.append(str(e))
                     bar.update(job[2] * len(job[1]))
                     continue
-                done(job[2], _write(encoder, job, variants, pcfg.feature_dtype, key))
+                done(job[2], _write(encoder, job, prepared, pcfg, key))
     bar.close()
     seconds = time.perf_counter() - t0
     return {"root": str(root), "splits": splits, "key": key, "files_written": written, "files_cached": done_files,
@@ -234,8 +236,11 @@ def _config_source(cfg, root) -> Callable[..., list]:
     return config_frame_source(cfg, root) or replay
 
 
-def _prepare(cfg, encoder, source, job, *, raw_images: bool = False) -> dict:
-    """The frames of one job's trajectory, resized and augmented: {variant: frames}."""
+def _prepare(cfg, encoder, source, job, *, raw_images: bool = False) -> tuple:
+    """One job's trajectory made ready for `_write`: (its frames, resized, as `Frame`s with their
+    instances for an encoder that `needs_instances`; {variant: augmented frames}). An encoder
+    with `encode_variants` (the semantic one) augments for itself from the frames: none are
+    made here."""
     ref, todo, n, _ = job
     pcfg = cfg.perception
     if raw_images:
@@ -245,20 +250,30 @@ def _prepare(cfg, encoder, source, job, *, raw_images: bool = False) -> dict:
     else:
         raw = source(ref.load(), cfg.env.frame_size)
     frames = resize_frames(_frames_array(raw, str(ref.path), n), encoder.image_size)
-    variants = {v: augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task) for v in todo}
-    if getattr(encoder, "needs_instances", False):  # the augmented colours with the frames' own instances
-        variants = {v: [Frame(rgb, f.instances, f.objects, f.depth) for rgb, f in zip(aug, raw)]
-                    for v, aug in variants.items()}
-    return variants
+
+    def as_input(rgb):  # (augmented) colours, with the frames' own instances for an encoder that needs them
+        if not getattr(encoder, "needs_instances", False):
+            return rgb
+        return [Frame(c, f.instances, f.objects, f.depth) for c, f in zip(rgb, raw)]
+
+    if hasattr(encoder, "encode_variants"):
+        return as_input(frames), {}
+    return as_input(frames), {v: as_input(augment_frames(frames, v, seed=pcfg.augment_seed, trajectory=ref.task))
+                              for v in todo}
 
 
-def _write(encoder, job, variants: dict, dtype: str, key: str) -> int:
-    """Encode and store one job's variants; returns the number of files written."""
+def _write(encoder, job, prepared: tuple, pcfg, key: str) -> int:
+    """Encode and store one job's variants (`_prepare`'s); returns the number of files written."""
     ref, todo, _, wanted = job
+    frames, augmented = prepared
     store = FeatureStore(ref.dir)
     store.clean()
-    for v in todo:
-        store.write(v, encoder.encode(variants[v]), dtype=dtype, key=wanted or key)
+    if hasattr(encoder, "encode_variants"):
+        features = encoder.encode_variants(frames, todo, seed=pcfg.augment_seed, trajectory=ref.task).items()
+    else:  # a variant at a time, each written before the next is encoded
+        features = ((v, encoder.encode(augmented[v])) for v in todo)
+    for v, feats in features:
+        store.write(v, feats, dtype=pcfg.feature_dtype, key=wanted or key)
     return len(todo)
 
 
@@ -276,8 +291,8 @@ def _init_process(cfg, root: str, key: str) -> None:
 
 def _process_job(job) -> tuple[int, int]:
     p = _PROCESS
-    variants = _prepare(p["cfg"], p["encoder"], p["source"], job)
-    return job[2], _write(p["encoder"], job, variants, p["cfg"].perception.feature_dtype, p["key"])
+    prepared = _prepare(p["cfg"], p["encoder"], p["source"], job)
+    return job[2], _write(p["encoder"], job, prepared, p["cfg"].perception, p["key"])
 
 
 __all__ = ["extract_features", "default_processes", "feature_key", "trajectory_key", "split_variants",

@@ -40,13 +40,19 @@ def as_frame(obs) -> Frame:
                  None if depth is None else np.asarray(depth, np.float32))
 
 
+def class_lut(objects: dict, size: int) -> np.ndarray:
+    """(size,) int32 MOCA class id of each instance id below `size` (0: background, or an id
+    that `objects` does not name)."""
+    lut = np.zeros(size, np.int32)
+    for iid, (_, cls) in objects.items():
+        if 0 < int(iid) < size:
+            lut[int(iid)] = class_id(cls)
+    return lut
+
+
 def class_map(instances: np.ndarray, objects: dict) -> np.ndarray:
     """(H, W) int32 MOCA class ids (0 = background) of an instance frame."""
-    lut = np.zeros(int(instances.max(initial=0)) + 1, np.int32)
-    for iid, (_, cls) in objects.items():
-        if 0 < int(iid) < len(lut):
-            lut[int(iid)] = class_id(cls)
-    return lut[instances]
+    return class_lut(objects, int(instances.max(initial=0)) + 1)[instances]
 
 
 def resize_labels(labels: np.ndarray, size: int) -> np.ndarray:
@@ -255,6 +261,7 @@ def synthetic_frames(n: int, size: int = 64, seed: int = 0, **kw) -> list[Frame]
     return [synthetic_frame(rng, size, **kw) for _ in range(n)]
 
 
-__all__ = ["Frame", "Interaction", "interaction_frames", "as_frame", "class_map", "resize_labels", "replay",
+__all__ = ["Frame", "Interaction", "interaction_frames", "as_frame", "class_lut", "class_map", "resize_labels",
+           "replay",
            "RAW_IMAGES_DIR", "raw_image_frames",
            "sample_frames", "synthetic_frame", "synthetic_frames", "SYNTH_CLASSES"]

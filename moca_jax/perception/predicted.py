@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from moca_jax.perception.semantic import N_CLASSES, _cell_index, _cell_reduce, semantic_channels
+from moca_jax.perception.semantic import _cell_sums, _pixel_cells, semantic_channels
 
 
 def predicted_grid(rgb: np.ndarray, labels: np.ndarray, region_probs: np.ndarray, grid: int,
@@ -26,13 +26,13 @@ def predicted_grid(rgb: np.ndarray, labels: np.ndarray, region_probs: np.ndarray
     if H < grid or W < grid:
         raise ValueError(f"a {H}x{W} frame cannot be cut into a {grid}x{grid} grid")
     n = len(region_probs)
-    cell = _cell_index(H, W, grid) // N_CLASSES  # (H * W,) cell number of each pixel
+    cell = _pixel_cells(H, W, grid)  # (H * W,) cell number of each pixel
     # pixels of each region in each cell, then the cells' mean probabilities
     pairs = np.bincount(cell * n + (labels.ravel() - 1), minlength=grid * grid * n).reshape(grid * grid, n)
     pixels = pairs.sum(1, keepdims=True).astype(np.float64)
     # einsum, not `@`: a BLAS call this small costs less than the spinning of its idle threads
     occupancy = np.sqrt(np.clip(np.einsum("cr,rk->ck", pairs, region_probs.astype(np.float64)) / pixels, 0.0, 1.0))
-    colour = _cell_reduce(np.add, rgb.astype(np.float64), grid).reshape(grid * grid, 3) / pixels / 255.0
+    colour = _cell_sums(rgb, grid).reshape(grid * grid, 3) / pixels / 255.0
     return (np.concatenate([occupancy, colour], -1).reshape(grid, grid, -1) * scale).astype(np.float32)
 
 

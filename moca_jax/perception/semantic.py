@@ -29,10 +29,12 @@ from __future__ import annotations
 import functools
 from typing import Sequence
 
+import cv2
 import numpy as np
 
 from moca_jax.alfred_spec import CLASSES
-from moca_jax.perception.frames import class_map
+from moca_jax.data.augment import augment_frames, channel_orders
+from moca_jax.perception.frames import class_lut
 
 N_CLASSES = len(CLASSES)
 # Depths beyond this (metres) read as this: 20 MoveAheads, more than a walk to a target in view.
@@ -47,11 +49,29 @@ def cell_edges(size: int, grid: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
-def _cell_index(H: int, W: int, grid: int) -> np.ndarray:
-    """(H * W,) cell number (row-major) of every pixel, times N_CLASSES."""
+def _edges(size: int, grid: int) -> np.ndarray:
+    """`cell_edges`, made once (read-only: it is shared)."""
+    edges = cell_edges(size, grid)
+    edges.flags.writeable = False
+    return edges
+
+
+@functools.lru_cache(maxsize=8)
+def _pixel_cells(H: int, W: int, grid: int) -> np.ndarray:
+    """(H * W,) intp cell number (row-major) of every pixel (read-only: it is shared)."""
     rows = np.searchsorted(cell_edges(H, grid), np.arange(H), side="right") - 1
     cols = np.searchsorted(cell_edges(W, grid), np.arange(W), side="right") - 1
-    return ((rows[:, None] * grid + cols[None, :]) * N_CLASSES).ravel()
+    cells = (rows[:, None] * grid + cols[None, :]).ravel().astype(np.intp)
+    cells.flags.writeable = False
+    return cells
+
+
+@functools.lru_cache(maxsize=8)
+def _cell_pixels(H: int, W: int, grid: int) -> np.ndarray:
+    """(grid, grid, 1) float64 number of pixels of each cell (read-only: it is shared)."""
+    pixels = (np.diff(_edges(H, grid))[:, None] * np.diff(_edges(W, grid))[None, :])[..., None].astype(np.float64)
+    pixels.flags.writeable = False
+    return pixels
 
 
 def semantic_channels(depth: bool = False) -> int:
@@ -62,8 +82,38 @@ def semantic_channels(depth: bool = False) -> int:
 def _cell_reduce(ufunc, a: np.ndarray, grid: int) -> np.ndarray:
     """`ufunc` (np.add, np.minimum) over each cell's block of pixels: (grid, grid, ...)."""
     H, W = a.shape[:2]
-    a = ufunc.reduceat(a, cell_edges(H, grid)[:-1], axis=0)
-    return ufunc.reduceat(a, cell_edges(W, grid)[:-1], axis=1)
+    a = ufunc.reduceat(a, _edges(H, grid)[:-1], axis=0)
+    return ufunc.reduceat(a, _edges(W, grid)[:-1], axis=1)
+
+
+def _cell_sums(rgb: np.ndarray, grid: int) -> np.ndarray:
+    """(grid, grid, 3) float64 sums of each cell's pixel values. Of uint8 pixels they are integers,
+    so any order of summation gives the same exact floats; an int32 integral image (3x faster
+    than float64 reductions) holds them while the frame's total stays below 2**31."""
+    H, W = rgb.shape[:2]
+    if rgb.dtype != np.uint8 or H * W * 255 >= 2 ** 31:
+        return _cell_reduce(np.add, rgb.astype(np.float64), grid)
+    corners = cv2.integral(np.ascontiguousarray(rgb))[_edges(H, grid)][:, _edges(W, grid)]  # (g+1, g+1, 3) int32
+    return (corners[1:, 1:] - corners[:-1, 1:] - corners[1:, :-1] + corners[:-1, :-1]).astype(np.float64)
+
+
+def _class_counts(instances: np.ndarray, objects: dict, grid: int) -> tuple[np.ndarray, np.ndarray]:
+    """(grid, grid, N_CLASSES) float64 pixel counts of each class in each cell, and the class of
+    each instance id (`class_lut`). The pixels are counted per (instance, cell), then the
+    instances' counts summed per class: one pass over the pixels, no per-pixel class lookup."""
+    g2 = grid * grid
+    lut = class_lut(objects, int(instances.max(initial=0)) + 1)
+    pairs = np.multiply(instances.ravel(), g2, dtype=np.intp)  # instance * g2 + cell
+    pairs += _pixel_cells(*instances.shape, grid)
+    per_instance = np.bincount(pairs, minlength=len(lut) * g2)
+    counts = np.bincount((lut[:, None] * g2 + np.arange(g2)).ravel(), weights=per_instance,
+                         minlength=N_CLASSES * g2)  # float64, exact: integers far below 2**53
+    return np.ascontiguousarray(counts.reshape(N_CLASSES, grid, grid).transpose(1, 2, 0)), lut
+
+
+def _colour(rgb: np.ndarray, grid: int) -> np.ndarray:
+    """The colour channels (before `scale`): the cells' mean R, G, B over 255."""
+    return _cell_sums(rgb, grid) / _cell_pixels(*rgb.shape[:2], grid) / 255.0
 
 
 def semantic_grid(rgb: np.ndarray, instances: np.ndarray, objects: dict, grid: int,
@@ -77,16 +127,13 @@ def semantic_grid(rgb: np.ndarray, instances: np.ndarray, objects: dict, grid: i
         raise ValueError(f"depth {depth.shape} and instances {(H, W)} differ in size")
     if H < grid or W < grid:
         raise ValueError(f"a {H}x{W} frame cannot be cut into a {grid}x{grid} grid")
-    classes = class_map(instances, objects)
-    counts = np.bincount(_cell_index(H, W, grid) + classes.ravel(), minlength=grid * grid * N_CLASSES)
-    counts = counts.reshape(grid, grid, N_CLASSES).astype(np.float64)
-    pixels = counts.sum(-1, keepdims=True)
-    occupancy = np.sqrt(counts / pixels)
-    parts = [occupancy, _cell_reduce(np.add, rgb.astype(np.float64), grid) / pixels / 255.0]
+    counts, lut = _class_counts(instances, objects, grid)
+    pixels = _cell_pixels(H, W, grid)  # = counts.sum(-1, keepdims=True), exactly
+    parts = [np.sqrt(counts / pixels), _colour(rgb, grid)]
     if depth is not None:
         d = np.minimum(np.asarray(depth, np.float64), DEPTH_RANGE) / DEPTH_RANGE
         parts.append(_cell_reduce(np.add, d, grid)[..., None] / pixels)
-        parts.append(_cell_reduce(np.minimum, np.where(classes > 0, d, 1.0), grid)[..., None])
+        parts.append(_cell_reduce(np.minimum, np.where(lut[instances] > 0, d, 1.0), grid)[..., None])
     return (np.concatenate(parts, -1) * scale).astype(np.float32)
 
 
@@ -97,7 +144,8 @@ class SemanticEncoder:
     (`image_size`, `width`, `meta`, `feature_shape`): frames are used at the size they come in
     (`image_size` = the simulator's frame size), `needs_instances` tells feature extraction to
     hand over whole frames rather than RGB arrays, and `needs_depth` (with `depth=True`) that
-    those frames must carry the rendered depth."""
+    those frames must carry the rendered depth. `encode_variants` makes a trajectory's DA
+    variants at once, for feature extraction."""
 
     needs_instances = True
     runs_on_host = True  # NumPy and OpenCV: feature extraction runs one process per core
@@ -134,6 +182,30 @@ class SemanticEncoder:
                                      "made with depth=True, or replay(..., depth=True)); this frame has none")
             out[i] = semantic_grid(np.asarray(f.rgb), np.asarray(f.instances), f.objects, self.grid, self.scale,
                                    depth)
+        return out
+
+    def encode_variants(self, frames: Sequence, variants: Sequence[str], *, seed: int,
+                        trajectory: str) -> dict[str, np.ndarray]:
+        """{variant: `encode` of the frames with their RGB as `augment_frames(rgb, variant,
+        seed=seed, trajectory=trajectory)` makes it} (the instances and depth as they are), for
+        less: only the colour channels differ between variants (augmentation leaves the
+        instances and depth alone), and as each is made from its own RGB channel alone, a frame
+        whose channels are only reordered (orig, colorswapK) has the original's reordered. Only
+        autoaugK's frames are made."""
+        frames = list(frames)
+        base = self.encode(frames)  # 'orig'
+        colour = slice(N_CLASSES, N_CLASSES + 3)
+        out = {}
+        for v in variants:
+            orders = channel_orders(len(frames), v, seed=seed, trajectory=trajectory)
+            feats = base.copy()
+            if orders is not None:  # (N, 3): frame i's channel c is the original's channel orders[i, c]
+                feats[..., colour] = np.take_along_axis(base[..., colour], orders[:, None, None, :], axis=-1)
+            elif frames:  # autoaugK: the RGB really changes
+                rgb = augment_frames(np.stack([np.asarray(f.rgb) for f in frames]), v, seed=seed,
+                                     trajectory=trajectory)
+                feats[..., colour] = [(_colour(x, self.grid) * self.scale).astype(np.float32) for x in rgb]
+            out[v] = feats
         return out
 
     __call__ = encode

@@ -150,4 +150,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    from moca_jax.util import reexec_with_huge_pages
+
+    reexec_with_huge_pages()  # before anything allocates: glibc reads it at start
     raise SystemExit(main())

@@ -92,6 +92,23 @@ def test_color_swap_permutes_channels_and_covers_all_perms():
     assert seen == set(itertools.permutations(range(3)))  # identity included
 
 
+
+def test_channel_orders_are_the_swaps_of_augment_frames():
+    """What an encoder of per-channel sums reads instead of the frames: frame i of a colour-swap
+    variant is the original's channels in the order `channel_orders` gives."""
+    frames = np.random.default_rng(2).integers(0, 256, (40, 8, 8, 3), dtype=np.uint8)
+    for v in ("colorswap1", "colorswap3"):
+        orders = A.channel_orders(40, v, seed=5, trajectory="t/0")
+        swapped = A.augment_frames(frames, v, seed=5, trajectory="t/0")
+        assert orders.shape == (40, 3)
+        assert all(np.array_equal(swapped[i], frames[i][..., orders[i]]) for i in range(40))
+        assert len({tuple(o) for o in orders}) == 6
+        assert np.array_equal(A.channel_orders(10, v, seed=5, trajectory="t/0", start=30), orders[30:])
+    assert np.array_equal(A.channel_orders(4, "orig", seed=5, trajectory="t/0"), np.tile(np.arange(3), (4, 1)))
+    assert A.channel_orders(4, "autoaug1", seed=5, trajectory="t/0") is None
+    with pytest.raises(ValueError, match="feature variant"):
+        A.channel_orders(4, "flip1", seed=5, trajectory="t/0")
+
 def test_policy_is_deterministic_and_varies_per_frame():
     rng = np.random.default_rng(1)
     frames = rng.integers(0, 256, (6, 24, 24, 3), dtype=np.uint8)

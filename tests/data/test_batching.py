@@ -256,3 +256,21 @@ def test_language_batch_is_the_collators_layout(index):
     assert set(lang) == {"goal", "goal_len", "instr", "instr_len", "goal_instr", "goal_instr_len"}
     assert all(np.array_equal(lang[k], batch[k]) for k in lang)
     assert bt.language_batch(records[:1])["goal"].shape == (1, records[0]["num"]["lang_goal"].__len__())
+
+
+def test_each_record_is_read_once_and_its_batches_stay_the_same(index):
+    samples = bt.make_samples(index, ["orig"])[:2]
+    collate = bt.Collator(mask_size=30, frame_size=300)
+    first = collate(samples, 2)
+    saved = {s.pp: s.pp.read_bytes() for s in samples}
+    try:
+        for s in samples:  # a record read again would now fail to parse
+            s.pp.write_text("{")
+        again = collate(samples, 2)
+        with pytest.raises(DataError, match=r"ann_\d\.json"):  # a new collator does read them
+            bt.Collator()(samples, 2)
+    finally:
+        for path, data in saved.items():
+            path.write_bytes(data)
+    assert first.keys() == again.keys()
+    assert all(np.array_equal(first[k], again[k]) for k in first)

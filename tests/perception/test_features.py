@@ -105,3 +105,26 @@ def test_processes_write_the_same_features(tmp_path):
         for f in two.rglob("features/*.npy"):
             f.unlink()
         extract_features(cfg, two, progress=False, encoder=other, processes=2)
+
+
+def test_semantic_variants_are_the_plain_per_frame_grids(tmp_path, tiny_cfg):
+    """The semantic encoder makes its variants itself (`encode_variants`, no colour-swapped frames):
+    each file must hold the bits of `semantic_grid` of every augmented frame, one by one."""
+    from moca_jax.data.augment import augment_frames
+    from moca_jax.perception.semantic import SemanticEncoder, semantic_grid
+
+    root = make_root(tmp_path / "sem", {"train": 2, "valid_seen": 1})
+    cfg = tiny_cfg.replace("perception.mode=semantic", "perception.semantic_grid=5", "data.valid_splits=valid_seen",
+                           "data.feature_variants=orig,colorswap1,colorswap2,autoaug1")
+    enc = SemanticEncoder(5, 20.0, 48)
+    stats = extract_features(cfg, root, progress=False, encoder=enc, frame_source=synthetic_source, processes=1)
+    assert stats["files_written"] == 2 * 4 + 1
+    got = _all(root)
+    for (split, task, v), feats in got.items():
+        ref = next(r for r in schema.iter_split(root, root / "splits.json", split) if r.task == task)
+        frames = synthetic_source(ref.load(), 48)
+        rgb = augment_frames(np.stack([f.rgb for f in frames]), v, seed=cfg.perception.augment_seed, trajectory=task)
+        want = np.stack([semantic_grid(c, f.instances, f.objects, 5, 20.0) for c, f in zip(rgb, frames)])
+        np.testing.assert_array_equal(feats, want.astype(np.float32))
+    train = next(k[1] for k in got if k[0] == "train")
+    assert not np.array_equal(got[("train", train, "orig")], got[("train", train, "colorswap1")])

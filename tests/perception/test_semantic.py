@@ -153,3 +153,79 @@ def test_depth_switch():
     assert env_kwargs(cfg.replace("perception.semantic_depth=false"), "unused") == {}
     with pytest.raises(ConfigError, match="semantic_depth"):
         validate(cfg.replace("perception.mode=resnet"))
+
+
+def _reference_grid(rgb, instances, objects, grid, scale, depth=None):
+    """`semantic_grid` as first written (a per-pixel class map, float64 sums): the fast one must
+    give the same bits."""
+    from moca_jax.perception.semantic import cell_edges
+
+    H, W = instances.shape
+    rows = np.searchsorted(cell_edges(H, grid), np.arange(H), side="right") - 1
+    cols = np.searchsorted(cell_edges(W, grid), np.arange(W), side="right") - 1
+    cell = ((rows[:, None] * grid + cols[None, :]) * N_CLASSES).ravel()
+    classes = class_map(instances, objects)
+    counts = np.bincount(cell + classes.ravel(), minlength=grid * grid * N_CLASSES)
+    counts = counts.reshape(grid, grid, N_CLASSES).astype(np.float64)
+    pixels = counts.sum(-1, keepdims=True)
+
+    def reduce(ufunc, a):
+        return ufunc.reduceat(ufunc.reduceat(a, cell_edges(H, grid)[:-1], axis=0), cell_edges(W, grid)[:-1], axis=1)
+
+    parts = [np.sqrt(counts / pixels), reduce(np.add, rgb.astype(np.float64)) / pixels / 255.0]
+    if depth is not None:
+        d = np.minimum(np.asarray(depth, np.float64), DEPTH_RANGE) / DEPTH_RANGE
+        parts.append(reduce(np.add, d)[..., None] / pixels)
+        parts.append(reduce(np.minimum, np.where(classes > 0, d, 1.0))[..., None])
+    return (np.concatenate(parts, -1) * scale).astype(np.float32)
+
+
+def _random_frames(n, size, seed=0, depth=True):
+    """Frames with ids that `objects` does not name (background), objects out of view, and depth."""
+    from moca_jax.perception.frames import synthetic_frames
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for f in synthetic_frames(n, size, seed=seed):
+        inst = f.instances.copy()
+        inst[rng.random(inst.shape) < 0.01] = 97  # an id with no object
+        objects = {**f.objects, 200: ("Apple|200|0|0", "Apple")}  # an object not in view
+        d = rng.uniform(0.2, 7.0, inst.shape).astype(np.float32) if depth else None
+        out.append(Frame(f.rgb, inst, objects, d))
+    return out
+
+
+@pytest.mark.parametrize("size,grid", [(64, 7), (61, 5), (300, 7)])
+def test_grid_is_bit_identical_to_the_definition(size, grid):
+    for f in _random_frames(3, size, seed=size):
+        np.testing.assert_array_equal(semantic_grid(f.rgb, f.instances, f.objects, grid, 20.0),
+                                      _reference_grid(f.rgb, f.instances, f.objects, grid, 20.0))
+        np.testing.assert_array_equal(semantic_grid(f.rgb, f.instances, f.objects, grid, 20.0, f.depth),
+                                      _reference_grid(f.rgb, f.instances, f.objects, grid, 20.0, f.depth))
+        rgb = f.rgb.astype(np.float32) / 3  # not uint8: summed as floats, as ever
+        np.testing.assert_array_equal(semantic_grid(rgb, f.instances, f.objects, grid, 20.0),
+                                      _reference_grid(rgb, f.instances, f.objects, grid, 20.0))
+
+
+@pytest.mark.parametrize("depth", [False, True])
+def test_encode_variants_equal_each_variant_s_frames_encoded(depth):
+    """Feature extraction's path (`encode_variants`: the colour swaps from the original's colour
+    channels, the rest shared) gives the bits of encoding each variant's augmented frames."""
+    from moca_jax.data.augment import augment_frames
+
+    frames = _random_frames(9, 48, seed=4, depth=depth)
+    enc = SemanticEncoder(4, 20.0, 48, depth=depth)
+    variants = ("orig", "colorswap1", "colorswap2", "autoaug1", "autoaug2")
+    got = enc.encode_variants(frames, variants, seed=3, trajectory="t/trial_0")
+    assert list(got) == list(variants)
+    rgb = np.stack([f.rgb for f in frames])
+    for v in variants:
+        aug = augment_frames(rgb, v, seed=3, trajectory="t/trial_0")
+        want = enc.encode([Frame(c, f.instances, f.objects, f.depth) for c, f in zip(aug, frames)])
+        plain = np.stack([_reference_grid(c, f.instances, f.objects, 4, 20.0, f.depth) for c, f in zip(aug, frames)])
+        assert got[v].dtype == np.float32
+        np.testing.assert_array_equal(got[v], want)
+        np.testing.assert_array_equal(got[v], plain)
+    assert not np.array_equal(got["orig"], got["colorswap1"])  # really augmented
+    empty = enc.encode_variants([], variants, seed=3, trajectory="t")
+    assert all(e.shape == (0, *enc.feature_shape) for e in empty.values())
