@@ -22,11 +22,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from moca_jax.util import HUGE_PAGES_ENV
+from moca_jax.util import HUGE_PAGES_ENV, HUGE_PAGES_TUNABLE
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = "configs/cpu.py"
-ALLOCATORS = {"default": "", "huge": "glibc.malloc.hugetlb=1"}
+ALLOCATORS = {"default": "", "huge": HUGE_PAGES_TUNABLE}
 
 
 def add_arguments(parser) -> None:
